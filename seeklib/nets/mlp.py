@@ -1,0 +1,62 @@
+"""Multi-layer perceptrons for vector observations: Q-networks, deterministic actors, critics."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, activation: type[nn.Module] = nn.ReLU,
+        out_activation: type[nn.Module] | None = None) -> nn.Sequential:
+    """``in_dim -> hidden[0] -> ... -> out_dim`` with ``activation`` between layers."""
+    layers: list[nn.Module] = []
+    dims = [in_dim, *hidden]
+    for a, b in zip(dims[:-1], dims[1:]):
+        layers += [nn.Linear(a, b), activation()]
+    layers.append(nn.Linear(dims[-1], out_dim))
+    if out_activation is not None:
+        layers.append(out_activation())
+    return nn.Sequential(*layers)
+
+
+class QNetwork(nn.Module):
+    """Q(s, .) for a discrete action space: ``(B, obs_dim) -> (B, n_actions)``."""
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden: Sequence[int] = (128, 128)):
+        super().__init__()
+        self.net = mlp(obs_dim, hidden, n_actions)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+
+class Actor(nn.Module):
+    """Deterministic policy mu(s): ``(B, obs_dim) -> (B, act_dim)`` in ``[low, high]`` via tanh.
+
+    ``action_scale`` and ``action_bias`` map tanh's [-1, 1] onto the action box.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (256, 256),
+                 action_low: torch.Tensor | float = -1.0, action_high: torch.Tensor | float = 1.0):
+        super().__init__()
+        self.net = mlp(obs_dim, hidden, act_dim, out_activation=nn.Tanh)
+        low = torch.as_tensor(action_low, dtype=torch.float32).expand(act_dim).clone()
+        high = torch.as_tensor(action_high, dtype=torch.float32).expand(act_dim).clone()
+        self.register_buffer("action_scale", (high - low) / 2)
+        self.register_buffer("action_bias", (high + low) / 2)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs) * self.action_scale + self.action_bias
+
+
+class Critic(nn.Module):
+    """Action value q(s, a): ``(B, obs_dim), (B, act_dim) -> (B,)``."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (256, 256)):
+        super().__init__()
+        self.net = mlp(obs_dim + act_dim, hidden, 1)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
