@@ -1,0 +1,179 @@
+"""DDPG (seed 003, eq. 1-5): target and both losses against hand-computed values, protocol, checkpoints."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from seeklib.agents.ddpg import DDPGAgent, DDPGConfig, ddpg_target
+from seeklib.buffers import Batch
+
+torch.set_num_threads(1)
+
+OBS = gym.spaces.Box(-10.0, 10.0, (1,), np.float32)
+ACT = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+
+class LinCritic(nn.Module):
+    """q(s, a) = ws * s + wa * a + b, with fixed numbers."""
+
+    def __init__(self, ws, wa, b):
+        super().__init__()
+        self.ws, self.wa, self.b = nn.Parameter(torch.tensor(ws)), nn.Parameter(torch.tensor(wa)), b
+
+    def forward(self, obs, a):
+        return self.ws * obs[:, 0] + self.wa * a[:, 0] + self.b
+
+
+class TanhActor(nn.Module):
+    """mu(s) = tanh(k * s)."""
+
+    def __init__(self, k):
+        super().__init__()
+        self.k = nn.Parameter(torch.tensor(k))
+
+    def forward(self, obs):
+        return torch.tanh(self.k * obs)
+
+
+def fixed_agent(**cfg) -> DDPGAgent:
+    agent = DDPGAgent(OBS, ACT, DDPGConfig(gamma=0.9, **cfg), device="cpu", seed=0)
+    agent.critic, agent.critic_target = LinCritic(2.0, 3.0, 0.5), LinCritic(1.0, 1.0, 0.0)
+    agent.actor, agent.actor_target = TanhActor(0.5), TanhActor(1.0)
+    agent.build_optimizers()
+    return agent
+
+
+def fixed_batch(terminated=(0.0, 1.0), truncated=(0.0, 0.0)) -> Batch:
+    t = lambda x: torch.tensor(x, dtype=torch.float32)  # noqa: E731
+    return Batch(
+        obs=t([[0.2], [-0.4]]),
+        actions=t([[0.5], [-1.0]]),
+        rewards=t([1.0, -0.5]),
+        next_obs=t([[1.0], [0.6]]),
+        terminated=t(terminated),
+        truncated=t(truncated),
+        weights=t([1.0, 1.0]),
+        indices=torch.tensor([0, 1]),
+    )
+
+
+def test_target_and_critic_loss_match_hand_computation():
+    out = fixed_agent().critic_loss(fixed_batch())
+    # y_0 = R + gamma * q'(s', mu'(s')) = 1 + 0.9 * (1.0 + tanh(1.0)); y_1 = R (terminated)
+    y0, y1 = 1.0 + 0.9 * (1.0 + math.tanh(1.0)), -0.5
+    q0, q1 = 2 * 0.2 + 3 * 0.5 + 0.5, 2 * -0.4 + 3 * -1.0 + 0.5  # eq. 2 on the stored actions
+    assert out["y"].tolist() == pytest.approx([y0, y1], abs=1e-6)
+    assert out["q"].tolist() == pytest.approx([q0, q1], abs=1e-6)
+    assert out["loss"].item() == pytest.approx(((q0 - y0) ** 2 + (q1 - y1) ** 2) / 2, abs=1e-5)  # eq. 4
+
+
+def test_truncation_keeps_the_bootstrap_termination_stops_it():
+    agent = fixed_agent()
+    y_trunc = agent.critic_loss(fixed_batch(terminated=(0.0, 0.0), truncated=(0.0, 1.0)))["y"]
+    y1 = -0.5 + 0.9 * (0.6 + math.tanh(0.6))
+    assert y_trunc[1].item() == pytest.approx(y1, abs=1e-6)
+    assert agent.critic_loss(fixed_batch())["y"][1].item() == pytest.approx(-0.5)
+
+
+def test_seed_form_of_eq3_bootstraps_from_s_t():
+    y = fixed_agent(target_state="seed").critic_loss(fixed_batch())["y"]
+    assert y[0].item() == pytest.approx(1.0 + 0.9 * (0.2 + math.tanh(0.2)), abs=1e-6)
+
+
+def test_reward_scale_multiplies_r_only():
+    y = ddpg_target(torch.tensor([2.0]), torch.tensor([0.0]), torch.tensor([3.0]), 0.5, reward_scale=0.1)
+    assert y.item() == pytest.approx(0.1 * 2.0 + 0.5 * 3.0)
+
+
+def test_actor_loss_matches_hand_computation():
+    agent = fixed_agent()
+    loss = agent.actor_loss(fixed_batch().obs)
+    mu = [math.tanh(0.5 * 0.2), math.tanh(0.5 * -0.4)]
+    q = [2 * 0.2 + 3 * mu[0] + 0.5, 2 * -0.4 + 3 * mu[1] + 0.5]
+    assert loss.item() == pytest.approx(-(q[0] + q[1]) / 2, abs=1e-6)  # eq. 5
+
+
+def test_learn_steps_critic_then_actor_and_soft_updates_targets():
+    agent = fixed_agent(optimizer="sgd", critic_lr=0.1, actor_lr=0.1, tau=0.25)
+    batch = fixed_batch()
+    old_ws, old_target_ws = agent.critic.ws.item(), agent.critic_target.ws.item()
+    out = agent.critic_loss(batch)
+    out["loss"].backward()
+    grad_ws = agent.critic.ws.grad.item()
+    agent.critic.zero_grad()
+    agent.learn(batch)
+    new_ws = old_ws - 0.1 * grad_ws
+    assert agent.critic.ws.item() == pytest.approx(new_ws, abs=1e-6)
+    assert agent.critic_target.ws.item() == pytest.approx(0.75 * old_target_ws + 0.25 * new_ws, abs=1e-6)
+    # the actor's step moved k along +dq/dk = wa * s * (1 - tanh^2) with the *updated* critic's wa
+    assert agent.actor.k.item() != 0.5
+    assert agent.critic.ws.requires_grad
+
+
+def test_lr_decays_x01_every_100_epochs():
+    agent = DDPGAgent(OBS, ACT, DDPGConfig(epoch_updates=10), device="cpu")
+    assert agent.current_lr() == (2e-3, 2e-3)
+    agent.num_updates = 999
+    assert agent.current_lr()[0] == pytest.approx(2e-3)
+    agent.num_updates = 1000  # 100 epochs of 10 updates
+    assert agent.current_lr()[0] == pytest.approx(2e-4)
+    agent.num_updates = 2000
+    assert agent.current_lr()[1] == pytest.approx(2e-5)
+
+
+def test_actions_stay_in_the_env_box_and_roundtrip():
+    box = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
+    agent = DDPGAgent(
+        gym.spaces.Box(-1, 1, (3,), np.float32), box, DDPGConfig(learning_starts=0), device="cpu"
+    )
+    for _ in range(50):
+        a = agent.act(np.zeros(3, np.float32), explore=True)
+        assert a.shape == (1,) and -2.0 <= a[0] <= 2.0
+    assert agent._from_env(np.array([2.0]))[0] == pytest.approx(1.0)
+    assert agent._from_env(np.array([-2.0]))[0] == pytest.approx(-1.0)
+
+
+def test_dict_observations_use_the_seed_nets():
+    obs_space = gym.spaces.Dict(
+        {
+            "image": gym.spaces.Box(0, 255, (12, 32, 32), np.uint8),
+            "sensor": gym.spaces.Box(0.0, 10.0, (4,), np.float32),
+        }
+    )
+    act = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    agent = DDPGAgent(obs_space, act, DDPGConfig(batch_size=4, learning_starts=4), device="cpu")
+    assert type(agent.actor.net).__name__ == "SeedActor"
+    o = obs_space.sample()
+    for _ in range(5):
+        agent.observe(o, act.sample(), 0.0, o, False, False)
+    info = agent.update(5)
+    assert set(info) >= {"loss/critic", "loss/actor", "q/mean"}
+    assert agent.act(o, explore=False).shape == (3,)
+
+
+def test_checkpoint_roundtrip_gives_the_same_actions(tmp_path):
+    from seeklib.checkpoint import load_checkpoint, save_checkpoint
+
+    agent = DDPGAgent(
+        gym.spaces.Box(-1, 1, (3,), np.float32), ACT, DDPGConfig(hidden=[16]), device="cpu", seed=3
+    )
+    save_checkpoint(tmp_path / "c.pt", agent.checkpoint())
+    clone = DDPGAgent.from_checkpoint(load_checkpoint(tmp_path / "c.pt"), device="cpu")
+    o = np.array([0.1, -0.2, 0.3], np.float32)
+    assert np.allclose(agent.act(o, explore=False), clone.act(o, explore=False))
+    assert clone.config.hidden == [16]
+
+
+def test_bad_config_fails_clearly():
+    with pytest.raises(ValueError, match="valid: sgd, sgd_momentum, adam"):
+        DDPGAgent(OBS, ACT, DDPGConfig(optimizer="rmsprop"), device="cpu")
+    with pytest.raises(ValueError, match="valid: ou, ou_seed, gaussian, none"):
+        DDPGConfig(noise="pink").validate()
+    with pytest.raises(ValueError, match="1-D Box action space"):
+        DDPGAgent(OBS, gym.spaces.Discrete(3), device="cpu")
+    with pytest.raises(ValueError, match="unknown DDPGConfig field"):
+        DDPGConfig.from_dict({"lr": 1.0})
