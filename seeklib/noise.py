@@ -35,8 +35,16 @@ class OrnsteinUhlenbeckNoise:
         seed: seed of the noise generator.
     """
 
-    def __init__(self, size: int, theta: float = 0.15, mu: float = 0.0, sigma: float = 0.2,
-                 dt: float = 0.01, form: str = "standard", seed: int | None = None):
+    def __init__(
+        self,
+        size: int,
+        theta: float = 0.15,
+        mu: float = 0.0,
+        sigma: float = 0.2,
+        dt: float = 0.01,
+        form: str = "standard",
+        seed: int | None = None,
+    ):
         if form not in OU_FORMS:
             raise ValueError(f"unknown OU form {form!r}; valid forms: {', '.join(OU_FORMS)}")
         self.size, self.theta, self.mu, self.sigma, self.dt, self.form = size, theta, mu, sigma, dt, form

@@ -48,43 +48,59 @@ BUDGETS["00_source_seeking_env"] = {
 # ---- 01_experience_replay -----------------------------------------------------------------------
 BUDGETS["01_experience_replay"] = {
     "smoke": {"total_steps": 600, "seeds": [0], "buffer_sizes": [100, 500], "eval_episodes": 2},
-    "tutorial": {"total_steps": 15_000, "seeds": [0, 1, 2], "buffer_sizes": [500, 50_000],
-                 "eval_episodes": 5},
-    "report": {"total_steps": 40_000, "seeds": [0, 1, 2, 3, 4], "buffer_sizes": [1_000, 10_000, 100_000],
-               "eval_episodes": 10},
-    "paper": {"total_steps": 100_000, "seeds": list(range(10)), "buffer_sizes": [1_000, 10_000, 100_000],
-              "eval_episodes": 10},
+    "tutorial": {"total_steps": 15_000, "seeds": [0, 1, 2], "buffer_sizes": [500, 50_000], "eval_episodes": 5},
+    "report": {
+        "total_steps": 40_000,
+        "seeds": [0, 1, 2, 3, 4],
+        "buffer_sizes": [1_000, 10_000, 100_000],
+        "eval_episodes": 10,
+    },
+    "paper": {
+        "total_steps": 100_000,
+        "seeds": list(range(10)),
+        "buffer_sizes": [1_000, 10_000, 100_000],
+        "eval_episodes": 10,
+    },
 }
 
 # ---- 02_target_networks -------------------------------------------------------------------------
 BUDGETS["02_target_networks"] = {
     "smoke": {"total_steps": 600, "seeds": [0], "eval_episodes": 2, "divergence_updates": 200},
-    "tutorial": {"total_steps": 15_000, "seeds": [0, 1, 2], "eval_episodes": 5,
-                 "divergence_updates": 3_000},
-    "report": {"total_steps": 40_000, "seeds": [0, 1, 2, 3, 4], "eval_episodes": 10,
-               "divergence_updates": 10_000},
-    "paper": {"total_steps": 100_000, "seeds": list(range(10)), "eval_episodes": 10,
-              "divergence_updates": 10_000},
+    "tutorial": {"total_steps": 15_000, "seeds": [0, 1, 2], "eval_episodes": 5, "divergence_updates": 3_000},
+    "report": {"total_steps": 40_000, "seeds": [0, 1, 2, 3, 4], "eval_episodes": 10, "divergence_updates": 10_000},
+    "paper": {"total_steps": 100_000, "seeds": list(range(10)), "eval_episodes": 10, "divergence_updates": 10_000},
 }
 
 # ---- 03_ddpg_source_seeking ---------------------------------------------------------------------
 BUDGETS["03_ddpg_source_seeking"] = {
-    "smoke": {}, "tutorial": {}, "report": {}, "paper": {},
+    "smoke": {},
+    "tutorial": {},
+    "report": {},
+    "paper": {},
 }
 
 # ---- 04_reward_shaping --------------------------------------------------------------------------
 BUDGETS["04_reward_shaping"] = {
-    "smoke": {}, "tutorial": {}, "report": {}, "paper": {},
+    "smoke": {},
+    "tutorial": {},
+    "report": {},
+    "paper": {},
 }
 
 # ---- 05_d3qn_atari ------------------------------------------------------------------------------
 BUDGETS["05_d3qn_atari"] = {
-    "smoke": {}, "tutorial": {}, "report": {}, "paper": {},
+    "smoke": {},
+    "tutorial": {},
+    "report": {},
+    "paper": {},
 }
 
 # ---- 06_td3_mujoco ------------------------------------------------------------------------------
 BUDGETS["06_td3_mujoco"] = {
-    "smoke": {}, "tutorial": {}, "report": {}, "paper": {},
+    "smoke": {},
+    "tutorial": {},
+    "report": {},
+    "paper": {},
 }
 
 

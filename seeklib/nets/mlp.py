@@ -8,8 +8,13 @@ import torch
 from torch import nn
 
 
-def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, activation: type[nn.Module] = nn.ReLU,
-        out_activation: type[nn.Module] | None = None) -> nn.Sequential:
+def mlp(
+    in_dim: int,
+    hidden: Sequence[int],
+    out_dim: int,
+    activation: type[nn.Module] = nn.ReLU,
+    out_activation: type[nn.Module] | None = None,
+) -> nn.Sequential:
     """``in_dim -> hidden[0] -> ... -> out_dim`` with ``activation`` between layers."""
     layers: list[nn.Module] = []
     dims = [in_dim, *hidden]
@@ -38,8 +43,14 @@ class Actor(nn.Module):
     ``action_scale`` and ``action_bias`` map tanh's [-1, 1] onto the action box.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (256, 256),
-                 action_low: torch.Tensor | float = -1.0, action_high: torch.Tensor | float = 1.0):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden: Sequence[int] = (256, 256),
+        action_low: torch.Tensor | float = -1.0,
+        action_high: torch.Tensor | float = 1.0,
+    ):
         super().__init__()
         self.net = mlp(obs_dim, hidden, act_dim, out_activation=nn.Tanh)
         low = torch.as_tensor(action_low, dtype=torch.float32).expand(act_dim).clone()

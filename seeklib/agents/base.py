@@ -1,0 +1,49 @@
+"""What every agent shares: the checkpoint format and the config plumbing."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from seeklib.checkpoint import space_from_dict, space_to_dict
+
+
+def config_from_overrides(config_cls, overrides: dict[str, Any]):
+    """``config_cls(**overrides)``, failing with the list of valid fields on an unknown name."""
+    valid = {f.name for f in dataclasses.fields(config_cls)}
+    unknown = sorted(set(overrides) - valid)
+    if unknown:
+        raise ValueError(
+            f"unknown {config_cls.__name__} field(s) {', '.join(unknown)}; valid fields: {', '.join(sorted(valid))}"
+        )
+    return config_cls(**overrides)
+
+
+class CheckpointMixin:
+    """``checkpoint()`` / ``from_checkpoint()`` for agents built as ``cls(obs_space, action_space, config)``.
+
+    The payload is plain data -- spaces as dicts, the config as a dict, tensors in ``state`` -- so it loads
+    with ``torch.load(weights_only=True)``.
+    """
+
+    algo: str
+    config: Any
+
+    def checkpoint(self) -> dict[str, Any]:
+        return {
+            "algo": self.algo,
+            "config": dataclasses.asdict(self.config),
+            "obs_space": space_to_dict(self.obs_space),
+            "action_space": space_to_dict(self.action_space),
+            "state": self.state_dict(),
+        }
+
+    @classmethod
+    def from_checkpoint(cls, payload: dict[str, Any], device: str = "auto"):
+        config_cls = type(cls.default_config())
+        config = config_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in payload["config"].items()})
+        agent = cls(
+            space_from_dict(payload["obs_space"]), space_from_dict(payload["action_space"]), config, device=device
+        )
+        agent.load_state_dict(payload["state"])
+        return agent

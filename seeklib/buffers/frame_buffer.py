@@ -1,0 +1,328 @@
+"""A replay buffer for stacked Atari frames that stores every frame once, with n-step returns and PER.
+
+A naive buffer keeps ``obs`` and ``next_obs`` as full ``(4, 84, 84)`` stacks: 56,448 bytes per transition,
+56 GB for the 1M transitions of Mnih et al. (2015). Consecutive stacks share three of their four frames,
+so this buffer stores one ``84 x 84`` frame per agent step (7,056 bytes: 1M transitions in 7.1 GB) and
+rebuilds stacks from indices when it samples.
+
+Layout. The buffer holds ``n_envs`` *streams* (one per environment of a vector env), each a ring of
+``slots_per_stream`` frame slots. Slot ``j`` holds the newest frame of an observation and, if a transition
+starts there, its action, reward, ``terminated`` and ``truncated``. The stack of slot ``j`` is the frames of
+slots ``j-3 .. j``; the next observation of a transition at ``j`` is the stack of slot ``j+1``. A new
+episode (any ``obs`` that is not the previous ``next_obs`` of its stream) writes all four frames of its first
+stack, so any padding convention of the environment (zeros, repeated frames) comes back exactly.
+
+n-step returns (Sutton 1988; Hessel et al. 2018): a transition at ``j`` is sampled as
+
+    R = sum_{k<m} gamma^k r_{j+k},   bootstrap state s_{j+m},   discount gamma^m,
+
+where ``m <= n_step`` stops early at ``terminated`` (then ``terminated=1``: no bootstrap) or ``truncated``
+(then the bootstrap from the last real observation still applies). A transition becomes sampleable once its
+n steps are known. When the ring overwrites slot ``j``, the transitions at ``j+1 .. j+3`` lose a frame of
+their stack and are dropped first.
+
+Priorities live in ``seeklib.buffers.SumTree`` (uniform replay puts 1 on every sampleable slot, 0 elsewhere).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, fields
+
+import numpy as np
+import torch
+
+from seeklib.buffers.sum_tree import SumTree
+from seeklib.buffers.uniform import Batch
+
+STACK = 4
+
+
+@dataclass
+class FrameBatch(Batch):
+    """``Batch`` (obs/next_obs uint8 ``(B, 4, 84, 84)``) plus the n-step fields.
+
+    rewards: float32 ``(B,)`` -- the n-step return R (a plain r_{t+1} when ``n_step == 1``).
+    terminated: float32 ``(B,)`` -- 1 where the m-step window ended at a terminal state.
+    discounts: float32 ``(B,)`` -- gamma^m, the factor in front of the bootstrap.
+    n_steps: int64 ``(B,)`` -- m, 1 .. n_step.
+    """
+
+    discounts: np.ndarray | torch.Tensor = None
+    n_steps: np.ndarray | torch.Tensor = None
+
+    def to_torch(self, device: torch.device | str = "cpu") -> FrameBatch:
+        return FrameBatch(**{f.name: torch.as_tensor(getattr(self, f.name), device=device) for f in fields(self)})
+
+
+def frame_buffer_bytes(capacity: int, frame_shape: tuple[int, int] = (84, 84)) -> int:
+    """Bytes a ``FrameReplayBuffer(capacity)`` allocates (frames plus 16 bytes of bookkeeping per slot)."""
+    return int(capacity * (int(np.prod(frame_shape)) + 1 + 8 + 4 + 3 + 8))
+
+
+class FrameReplayBuffer:
+    """Uniform replay of frame-stacked transitions, each frame stored once.
+
+    Args:
+        capacity: number of frame slots in all (about the number of transitions kept; each episode costs 3
+            extra slots for its first stack). 1,000,000 slots take 7.1 GB of frames.
+        n_envs: number of streams (environments feeding ``add_batch``); ``add`` uses stream 0 by default.
+        n_step: n of the n-step return, >= 1 (1 = the plain one-step target).
+        gamma: discount in [0, 1].
+        frame_shape: ``(H, W)`` of one frame.
+        seed: seed of the sampling generator.
+    """
+
+    prioritized = False
+
+    def __init__(
+        self,
+        capacity: int,
+        n_envs: int = 1,
+        n_step: int = 1,
+        gamma: float = 0.99,
+        frame_shape: tuple[int, int] = (84, 84),
+        seed: int | None = None,
+    ):
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        if n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {n_step}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        self.n_envs, self.n_step, self.gamma = int(n_envs), int(n_step), float(gamma)
+        self.slots = -(-int(capacity) // self.n_envs)  # slots per stream
+        if self.slots < 4 * (STACK + self.n_step):
+            raise ValueError(
+                f"capacity {capacity} is too small for {n_envs} streams and n_step={n_step}; "
+                f"need at least {4 * (STACK + self.n_step) * self.n_envs}"
+            )
+        self.capacity = self.slots * self.n_envs
+        self.frame_shape = tuple(frame_shape)
+        self.frames = np.zeros((self.capacity, *self.frame_shape), np.uint8)
+        self.actions = np.zeros(self.capacity, np.int64)
+        self.rewards = np.zeros(self.capacity, np.float32)
+        self.term = np.zeros(self.capacity, bool)
+        self.trunc = np.zeros(self.capacity, bool)
+        self.valid = np.zeros(self.capacity, bool)
+        self.tree = SumTree(self.capacity)
+        self.rng = np.random.default_rng(seed)
+        self.pos = np.zeros(self.n_envs, np.int64)  # next slot to write, per stream
+        self._last_next: list[np.ndarray | None] = [None] * self.n_envs  # previous next_obs per stream
+        self._pending: list[deque] = [deque() for _ in range(self.n_envs)]  # slots waiting for n steps
+        self._dirty: dict[int, float] = {}  # slot -> new tree priority, flushed once per add call
+        self.num_valid = 0
+        self.transitions_added = 0
+
+    # ------------------------------------------------------------------ writing
+    def _write_frame(self, s: int, frame: np.ndarray) -> int:
+        p = int(self.pos[s])
+        base = s * self.slots
+        g = base + p
+        for k in range(STACK):  # slot p itself and the 3 slots whose stacks reach back into it
+            self._set_valid(base + (p + k) % self.slots, False)
+        self.frames[g] = frame
+        self.term[g] = self.trunc[g] = False
+        self.pos[s] = (p + 1) % self.slots
+        return g
+
+    def _set_valid(self, g: int, value: bool) -> None:
+        if self.valid[g] != value:
+            self.valid[g] = value
+            self.num_valid += 1 if value else -1
+            self._dirty[g] = self._new_priority() if value else 0.0
+
+    def _new_priority(self) -> float:
+        return 1.0
+
+    def _flush(self) -> None:
+        if self._dirty:
+            self.tree.update(np.fromiter(self._dirty.keys(), np.int64), np.fromiter(self._dirty.values(), float))
+            self._dirty.clear()
+
+    def _add_one(self, s: int, obs, action, reward, next_obs, terminated, truncated) -> None:
+        obs = np.asarray(obs)
+        next_obs = np.asarray(next_obs)
+        want = (STACK, *self.frame_shape)
+        if obs.shape != want or next_obs.shape != want or obs.dtype != np.uint8 or next_obs.dtype != np.uint8:
+            raise ValueError(
+                f"obs and next_obs must be uint8 arrays of shape {want}; got {obs.dtype}{obs.shape} "
+                f"and {next_obs.dtype}{next_obs.shape}"
+            )
+        if not np.array_equal(next_obs[:-1], obs[1:]):
+            raise ValueError("next_obs must be obs shifted by one frame (a frame stack, newest frame last)")
+        last = self._last_next[s]
+        if last is not None and np.array_equal(obs, last):
+            g = (s * self.slots) + int(self.pos[s] - 1) % self.slots  # obs is already the stream's last slot
+        else:
+            self._close_episode(s)
+            for k in range(STACK):
+                g = self._write_frame(s, obs[k])
+        self.actions[g], self.rewards[g] = int(action), float(reward)
+        self._write_frame(s, next_obs[-1])
+        self.term[g], self.trunc[g] = bool(terminated), bool(truncated)
+        self._last_next[s] = next_obs.copy()
+        pending = self._pending[s]
+        pending.append(g)
+        if terminated or truncated:
+            while pending:
+                self._set_valid(pending.popleft(), True)
+        elif len(pending) >= self.n_step:
+            self._set_valid(pending.popleft(), True)
+        self.transitions_added += 1
+
+    def _close_episode(self, s: int) -> None:
+        """An episode left without terminated/truncated: cut it as truncated so n-step windows stop there."""
+        pending = self._pending[s]
+        if pending:
+            self.trunc[pending[-1]] = True
+            while pending:
+                self._set_valid(pending.popleft(), True)
+        self._last_next[s] = None
+
+    def add(self, obs, action, reward, next_obs, terminated, truncated, env_index: int = 0) -> None:
+        """Store one transition of stream ``env_index``; ``obs``/``next_obs`` uint8 ``(4, H, W)``."""
+        if not 0 <= env_index < self.n_envs:
+            raise ValueError(f"env_index must be in 0..{self.n_envs - 1}, got {env_index}")
+        self._add_one(env_index, obs, action, reward, next_obs, terminated, truncated)
+        self._flush()
+
+    def add_batch(self, obs, actions, rewards, next_obs, terminated, truncated, mask=None) -> None:
+        """One transition per stream: arrays with leading dimension ``n_envs``; ``mask`` skips streams."""
+        for s in range(self.n_envs):
+            if mask is None or mask[s]:
+                self._add_one(s, obs[s], actions[s], rewards[s], next_obs[s], terminated[s], truncated[s])
+        self._flush()
+
+    def __len__(self) -> int:
+        """Number of transitions that can be sampled now."""
+        return self.num_valid
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.frames, self.actions, self.rewards, self.term, self.trunc, self.valid))
+
+    # ------------------------------------------------------------------ sampling
+    def _stack_slots(self, g: np.ndarray) -> np.ndarray:
+        """Global slot indices ``(B, 4)`` of the stacks ending at global slots ``g (B,)``."""
+        s, p = np.divmod(g, self.slots)
+        return s[:, None] * self.slots + (p[:, None] + np.arange(-STACK + 1, 1)) % self.slots
+
+    def _draw(self, batch_size: int) -> np.ndarray:
+        total = self.tree.total
+        edges = np.linspace(0.0, total, batch_size + 1)
+        idx = self.tree.find(self.rng.uniform(edges[:-1], edges[1:]))
+        bad = ~self.valid[idx]
+        while bad.any():  # round-off at a stratum edge can land on a zero leaf; redraw those
+            idx[bad] = self.tree.find(self.rng.uniform(0.0, total, size=int(bad.sum())))
+            bad = ~self.valid[idx]
+        return idx
+
+    def _check_can_sample(self, batch_size: int) -> None:
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if self.num_valid == 0:
+            raise ValueError("the buffer holds no complete transition yet; add more before sampling")
+
+    def _gather(self, idx: np.ndarray, weights: np.ndarray) -> FrameBatch:
+        s, p = np.divmod(idx, self.slots)
+        base = s * self.slots
+        ret = np.zeros(idx.shape, np.float64)
+        alive = np.ones(idx.shape, bool)
+        m = np.zeros(idx.shape, np.int64)
+        done = np.zeros(idx.shape, bool)
+        cut = np.zeros(idx.shape, bool)
+        for k in range(self.n_step):
+            g = base + (p + k) % self.slots
+            ret += np.where(alive, self.gamma**k * self.rewards[g], 0.0)
+            m += alive
+            done |= alive & self.term[g]
+            cut |= alive & self.trunc[g]
+            alive &= ~(self.term[g] | self.trunc[g])
+        nxt = base + (p + m) % self.slots
+        return FrameBatch(
+            obs=self.frames[self._stack_slots(idx)],
+            actions=self.actions[idx].copy(),
+            rewards=ret.astype(np.float32),
+            next_obs=self.frames[self._stack_slots(nxt)],
+            terminated=done.astype(np.float32),
+            truncated=(cut & ~done).astype(np.float32),
+            weights=weights.astype(np.float32),
+            indices=idx,
+            discounts=(self.gamma ** m.astype(np.float64)).astype(np.float32),
+            n_steps=m,
+        )
+
+    def sample(self, batch_size: int) -> FrameBatch:
+        """``batch_size`` sampleable transitions, uniformly (weights all 1)."""
+        self._check_can_sample(batch_size)
+        idx = self._draw(batch_size)
+        return self._gather(idx, np.ones(batch_size))
+
+
+class PrioritizedFrameReplayBuffer(FrameReplayBuffer):
+    """Proportional prioritised replay (Schaul et al. 2016) over a ``FrameReplayBuffer``.
+
+    P(i) = p_i^alpha / sum_k p_k^alpha with p_i = |delta_i| + eps; new transitions get the largest priority so
+    far. Importance weights w_i = (N P(i))^(-beta), divided by the largest w in the batch (as in Dopamine) so
+    they only ever scale the loss down; beta is annealed linearly from ``beta0`` to 1 over ``beta_steps``
+    calls to ``sample``. N is the number of sampleable transitions.
+    """
+
+    prioritized = True
+
+    def __init__(
+        self,
+        capacity: int,
+        n_envs: int = 1,
+        n_step: int = 1,
+        gamma: float = 0.99,
+        alpha: float = 0.6,
+        beta0: float = 0.4,
+        beta_steps: int = 100_000,
+        eps: float = 1e-6,
+        frame_shape: tuple[int, int] = (84, 84),
+        seed: int | None = None,
+    ):
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {alpha}")
+        if not 0.0 <= beta0 <= 1.0:
+            raise ValueError(f"beta0 must be in [0, 1], got {beta0}")
+        self.alpha, self.beta0, self.beta_steps, self.eps = float(alpha), float(beta0), max(1, int(beta_steps)), eps
+        self.max_priority = 1.0  # largest p^alpha so far
+        self.samples_drawn = 0
+        super().__init__(capacity, n_envs, n_step, gamma, frame_shape, seed)
+
+    def _new_priority(self) -> float:
+        return self.max_priority
+
+    @property
+    def beta(self) -> float:
+        frac = min(1.0, self.samples_drawn / self.beta_steps)
+        return self.beta0 + frac * (1.0 - self.beta0)
+
+    def importance_weights(self, priorities: np.ndarray, beta: float) -> np.ndarray:
+        """w_i = (N P(i))^(-beta) / max_batch w, from the sampled leaves ``priorities`` = p_i^alpha."""
+        prob = np.asarray(priorities, np.float64) / self.tree.total
+        w = (self.num_valid * prob) ** (-beta)
+        return w / w.max()
+
+    def sample(self, batch_size: int, beta: float | None = None) -> FrameBatch:
+        self._check_can_sample(batch_size)
+        beta = self.beta if beta is None else float(beta)
+        idx = self._draw(batch_size)
+        weights = self.importance_weights(self.tree.leaves[idx], beta)
+        self.samples_drawn += 1
+        return self._gather(idx, weights)
+
+    def update_priorities(self, indices, td_errors) -> None:
+        """p_i = (|delta_i| + eps)^alpha for the sampled slots (numpy or torch ``(B,)``); stale slots skipped."""
+        if isinstance(td_errors, torch.Tensor):
+            td_errors = td_errors.detach().float().cpu().numpy()
+        if isinstance(indices, torch.Tensor):
+            indices = indices.cpu().numpy()
+        idx = np.asarray(indices, np.int64)
+        p = (np.abs(np.asarray(td_errors, np.float64)) + self.eps) ** self.alpha
+        keep = self.valid[idx]  # a slot overwritten since it was sampled keeps its new priority
+        self.tree.update(idx[keep], p[keep])
+        self.max_priority = max(self.max_priority, float(p.max(initial=0.0)))

@@ -1,0 +1,71 @@
+"""A sum tree: leaves hold priorities p_i, every inner node the sum of its children.
+
+Sampling i with probability p_i / sum_j p_j costs O(log N): draw u ~ U(0, total) and walk down, going
+left when u <= left sum, else subtracting it and going right. Everything here is vectorised over a batch
+of queries with numpy, level by level, so a batch of 32 costs ~20 numpy calls, not 32 x 20 Python steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class SumTree:
+    """Priorities of ``capacity`` slots in a complete binary tree (array layout, root at index 1).
+
+    ``tree[1]`` is the total; leaf ``i`` lives at ``tree[leaf_offset + i]``; parents of ``k`` at ``k // 2``.
+    """
+
+    def __init__(self, capacity: int):
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self.capacity = int(capacity)
+        self.depth = max(1, int(np.ceil(np.log2(self.capacity))))
+        self.leaf_offset = 1 << self.depth
+        self.tree = np.zeros(2 * self.leaf_offset, np.float64)
+
+    @property
+    def total(self) -> float:
+        """Sum of all priorities."""
+        return float(self.tree[1])
+
+    @property
+    def leaves(self) -> np.ndarray:
+        """A view of the ``capacity`` leaf priorities."""
+        return self.tree[self.leaf_offset : self.leaf_offset + self.capacity]
+
+    def update(self, indices, priorities) -> None:
+        """Set ``p[indices] = priorities`` (>= 0, finite) and refresh the sums above them."""
+        idx = np.asarray(indices, np.int64).reshape(-1)
+        p = np.asarray(priorities, np.float64).reshape(-1)
+        if idx.shape != p.shape:
+            raise ValueError(f"got {idx.size} indices but {p.size} priorities; they must match")
+        if idx.size and (idx.min() < 0 or idx.max() >= self.capacity):
+            raise IndexError(f"indices must be in 0..{self.capacity - 1}")
+        if not np.all(np.isfinite(p)) or np.any(p < 0):
+            raise ValueError("priorities must be finite and >= 0")
+        nodes = idx + self.leaf_offset
+        self.tree[nodes] = p  # with duplicate indices the last write wins, as in a sequential loop
+        nodes = np.unique(nodes // 2)
+        while nodes.size and nodes[0] >= 1:
+            self.tree[nodes] = self.tree[2 * nodes] + self.tree[2 * nodes + 1]
+            if nodes[0] == 1:
+                break
+            nodes = np.unique(nodes // 2)
+
+    def find(self, values) -> np.ndarray:
+        """For each u in ``values`` (0 <= u <= total) the leaf i with prefix(i-1) < u <= prefix(i).
+
+        Returns int64 leaf indices, shape like ``values``. Zero-priority leaves are never returned.
+        """
+        u = np.array(values, np.float64, copy=True).reshape(-1)
+        node = np.ones(u.shape, np.int64)
+        for _ in range(self.depth):
+            left = 2 * node
+            left_sum = self.tree[left]
+            go_right = u > left_sum
+            u = np.where(go_right, u - left_sum, u)
+            node = np.where(go_right, left + 1, left)
+        leaf = node - self.leaf_offset
+        # Round-off can push u past the last positive leaf; clamp into the stored range.
+        return np.minimum(leaf, self.capacity - 1).reshape(np.shape(values))

@@ -1,0 +1,129 @@
+"""The one way a figure or a results file is written: beside it, a sidecar saying where it came from.
+
+``figures/NN_name.png`` + ``figures/NN_name.json``:
+``{"notebook", "profile", "git_commit", "seeds", "wall_time_s", "machine", "metrics": {...}}``.
+Only the ``report`` profile writes into ``figures/`` (committed); ``smoke`` and ``tutorial`` write to
+``build/figures/<profile>/`` (ignored), so a CI run never overwrites the real figures.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from seeklib.profiles import check_profile
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def figures_dir(profile: str) -> Path:
+    """``figures/`` for the ``report`` profile, ``build/figures/<profile>/`` for every other one."""
+    check_profile(profile)
+    root = Path(os.environ.get("SEEKLIB_ROOT", REPO_ROOT))
+    out = root / "figures" if profile == "report" else root / "build" / "figures" / profile
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def git_commit() -> str:
+    """The current commit (with ``-dirty`` when the tree has changes), or ``unknown`` outside git."""
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=True, timeout=10
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+        return sha + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def machine() -> dict[str, Any]:
+    """What ran it: CPU, cores, torch version and device."""
+    import torch
+
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "torch": torch.__version__,
+        "python": platform.python_version(),
+        "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+    }
+
+
+def _clean(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def _sidecar(notebook: str, profile: str, seeds, metrics: dict, started: float | None) -> dict[str, Any]:
+    return _clean(
+        {
+            "notebook": notebook,
+            "profile": profile,
+            "git_commit": git_commit(),
+            "seeds": list(seeds or []),
+            "wall_time_s": round(time.time() - started, 1) if started else None,
+            "machine": machine(),
+            "metrics": metrics or {},
+        }
+    )
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+    tmp.replace(path)
+
+
+def savefig(
+    fig,
+    name: str,
+    *,
+    notebook: str,
+    profile: str,
+    seeds=(),
+    metrics: dict | None = None,
+    started: float | None = None,
+    dpi: int = 120,
+) -> Path:
+    """Save ``fig`` as ``<figures_dir>/<name>.png`` with its sidecar ``<name>.json``; returns the PNG path.
+
+    ``name`` is ``NN_what`` (e.g. ``01_replay_sizes``); ``metrics`` are the numbers the figure shows.
+    """
+    out = figures_dir(profile)
+    png = out / f"{name}.png"
+    tmp = out / f".{name}.tmp.png"
+    fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+    tmp.replace(png)
+    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
+    return png
+
+
+def write_results(notebook: str, *, profile: str, seeds=(), metrics: dict, started: float | None = None) -> Path:
+    """Write the notebook's headline metrics to ``<figures_dir>/<notebook>.json``."""
+    path = figures_dir(profile) / f"{notebook}.json"
+    _write_json(path, _sidecar(notebook, profile, seeds, metrics, started))
+    return path

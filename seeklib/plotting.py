@@ -1,0 +1,85 @@
+"""Read runs back and draw mean ± a 95 % confidence band over seeds."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+if not os.environ.get("DISPLAY") and not os.environ.get("MPLBACKEND"):
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless everywhere unless a display or a backend is chosen
+
+
+def read_runs(run_dirs: Iterable[str | Path], file: str = "eval.csv") -> list[pd.DataFrame]:
+    """One DataFrame per run directory that has ``file`` (``eval.csv`` or ``progress.csv``)."""
+    frames = []
+    for d in run_dirs:
+        path = Path(d) / file
+        if path.exists() and path.stat().st_size:
+            frames.append(pd.read_csv(path))
+    return frames
+
+
+def aligned(frames: Sequence[pd.DataFrame], x: str, y: str, grid: np.ndarray | None = None, smooth: int = 1):
+    """Interpolate each run's ``y`` onto a common ``x`` grid; returns ``(grid, values (n_runs, n_grid))``.
+
+    ``smooth`` > 1 first applies a trailing moving average of that many points (for noisy episode returns).
+    """
+    runs = []
+    for f in frames:
+        f = f.dropna(subset=[y]).sort_values(x)
+        if f.empty:
+            continue
+        vals = f[y].to_numpy(float)
+        if smooth > 1:
+            vals = pd.Series(vals).rolling(smooth, min_periods=1).mean().to_numpy()
+        runs.append((f[x].to_numpy(float), vals))
+    if not runs:
+        return np.array([]), np.zeros((0, 0))
+    if grid is None:
+        hi = min(r[0][-1] for r in runs)
+        lo = max(r[0][0] for r in runs)
+        grid = np.linspace(lo, hi, 100) if hi > lo else np.array([hi])
+    values = np.stack([np.interp(grid, xs, ys) for xs, ys in runs])
+    return grid, values
+
+
+def mean_ci(values: np.ndarray, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over runs (axis 0) and a Student-t confidence interval; one run gives a zero-width band."""
+    from scipy import stats
+
+    n = values.shape[0]
+    mean = values.mean(axis=0)
+    if n < 2:
+        return mean, mean, mean
+    sem = values.std(axis=0, ddof=1) / np.sqrt(n)
+    half = sem * stats.t.ppf(0.5 + confidence / 2, n - 1)
+    return mean, mean - half, mean + half
+
+
+def plot_band(
+    ax,
+    frames: Sequence[pd.DataFrame],
+    x: str = "step",
+    y: str = "eval_return_mean",
+    label: str | None = None,
+    smooth: int = 1,
+    color=None,
+    **kwargs,
+):
+    """Draw the mean of ``y`` over runs with a shaded 95 % CI; returns the final mean (or nan)."""
+    grid, values = aligned(frames, x, y, smooth=smooth)
+    if values.size == 0:
+        return float("nan")
+    mean, lo, hi = mean_ci(values)
+    n = values.shape[0]
+    (line,) = ax.plot(grid, mean, label=f"{label} (n={n})" if label else None, color=color, **kwargs)
+    ax.fill_between(grid, lo, hi, alpha=0.2, color=line.get_color(), linewidth=0)
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    return float(mean[-1])

@@ -1,0 +1,115 @@
+"""The seed's command line: ``python -m seeklib.run --env_name BreakoutNoFrameskip-v4``.
+
+Discrete action spaces default to D3QN, continuous ones to TD3, ``seeklib/SourceSeeking-v0`` to DDPG.
+A run directory (default ``runs/<env>__<algo>__<seed>``) receives config.json, progress.csv, eval.csv and
+checkpoint.pt; ``--resume`` continues from its checkpoint. Bad names or values end with one line that
+lists what is valid, and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one clear line, exit status 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def default_algo(env_id: str, env: gym.Env) -> str:
+    from seeklib.envs import SOURCE_SEEKING_ID
+
+    if env_id == SOURCE_SEEKING_ID:
+        return "ddpg"
+    return "d3qn" if isinstance(env.action_space, gym.spaces.Discrete) else "td3"
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``["lr=3e-4", "hidden=(64, 64)"]`` -> ``{"lr": 3e-4, "hidden": (64, 64)}`` (Python literals)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key] = value  # a bare string such as replay=prioritized
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from seeklib.agents import ALGOS
+    from seeklib.device import DEVICES
+
+    p = _Parser(prog="python -m seeklib.run", description=__doc__.splitlines()[0])
+    p.add_argument("--env_name", required=True, help="gymnasium id, e.g. PongNoFrameskip-v4, Hopper-v5")
+    p.add_argument("--algo", choices=list(ALGOS), default=None, help="default: by action space")
+    p.add_argument("--total_steps", type=int, default=None, help="environment steps (default: the agent's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--run_dir", default=None, help="default runs/<env>__<algo>__<seed>")
+    p.add_argument("--resume", action="store_true", help="continue from run_dir/checkpoint.pt")
+    p.add_argument("--device", default="auto", choices=list(DEVICES))
+    p.add_argument("--eval_every", type=int, default=5_000, help="steps between evaluations (seed 004: 5,000)")
+    p.add_argument("--eval_episodes", type=int, default=10, help="noise-free episodes per evaluation")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="agent config overrides")
+    p.add_argument("--no_progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    import seeklib  # noqa: F401  (registers the environments)
+    from seeklib.agents import ALGOS, make_agent
+    from seeklib.envs import check_env_id, make_env
+    from seeklib.train import train
+
+    try:
+        check_env_id(args.env_name)
+        overrides = parse_overrides(args.set)
+    except ValueError as err:
+        parser.error(str(err))
+    if args.total_steps is not None and args.total_steps < 1:
+        parser.error(f"--total_steps must be a positive number of steps, got {args.total_steps}")
+    probe = make_env(args.env_name, train=True)
+    algo = args.algo or default_algo(args.env_name, probe)
+    run_dir = Path(args.run_dir or f"runs/{args.env_name.replace('/', '_')}__{algo}__{args.seed}")
+    try:
+        agent = make_agent(
+            algo, probe.observation_space, probe.action_space, device=args.device, seed=args.seed, **overrides
+        )
+    except (ValueError, TypeError) as err:
+        parser.error(str(err))
+    probe.close()
+    total_steps = args.total_steps or getattr(agent.config, "total_steps", None) or 1_000_000
+    module = importlib.import_module(ALGOS[algo][0])
+    train_fn = getattr(module, "train_fn", None) or train  # an agent may bring a faster loop of its own
+    result = train_fn(
+        agent,
+        lambda train: make_env(args.env_name, train=train),
+        total_steps,
+        run_dir,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        seed=args.seed,
+        resume=args.resume,
+        progress=not args.no_progress,
+        extra_config={"env_name": args.env_name},
+    )
+    ev = result.get("last_eval") or {}
+    print(
+        f"{algo} on {args.env_name}: {result['step']} steps, {result['episodes']} episodes, "
+        f"eval return {ev.get('eval_return_mean', float('nan')):.2f} -> {run_dir}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
