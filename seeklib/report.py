@@ -1,0 +1,620 @@
+"""The course report, every number filled in from the results files in ``figures/``; its provenance check.
+
+``python -m seeklib.report build [--profile P]``
+    Render ``report/report.md.j2`` against the figures and results files of profile ``P`` (``report`` reads
+    the committed ``figures/``, other profiles read ``build/figures/<P>/``) into ``build/report/report.md`` and
+    ``build/report/index.html`` (figures copied beside them, so the folder reads offline). With ``--profile
+    report`` it also rewrites the committed ``report/README.md``, whose figures link to ``../figures/``.
+``python -m seeklib.report check [--available]``
+    The provenance check of the committed files. It fails when a figure the report uses is missing, has no
+    sidecar ``.json``, or was made in a profile other than ``report``; when a results file
+    ``figures/NN_notebook.json`` is missing, was made in another profile, or lacks a metric the report reads;
+    and when ``report/README.md`` is not what the template and the committed results give. ``--available``
+    checks only the lessons whose results file is committed (CI runs this while lessons are still landing);
+    without it every lesson must be there, and the check lists everything missing.
+
+Every metric the report reads is named once, in ``REQUIRED_METRICS`` below; the template can read no other
+(it fails at once), and each lesson's results table shows all of them. A value that no results file gives
+renders as *not yet measured* and makes the full check fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import shutil
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from seeklib.profiles import PROFILES, check_profile
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSING = "*not yet measured*"
+SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "machine", "metrics")
+
+# --------------------------------------------------------------------------------------------------
+# The one list of what the report reads. Lesson stem -> {metric name: how to print it}.
+# Formats: "pct" (a rate in [0, 1] printed as a percentage), "return" (an episode return), "int" (a count),
+# "seeds" (a list of seeds or their number), "num" (any other number).
+# --------------------------------------------------------------------------------------------------
+REQUIRED_METRICS: dict[str, dict[str, str]] = {
+    "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct"},
+    # 01 and 02: the lead's headline metrics; the results table also shows any other metric their files hold.
+    "01_experience_replay": {},
+    "02_target_networks": {},
+    "03_ddpg_source_seeking": {"final_return": "return", "success_rate": "pct"},
+    "04_reward_shaping": {"success_rate_state": "pct", "success_rate_image": "pct",
+                          "baseline_success_rate": "pct"},
+    "05_d3qn_atari": {"pong_eval_return": "return", "breakout_eval_return": "return", "frames": "int"},
+    "06_td3_mujoco": {"hopper_eval_return": "return", "humanoid_eval_return": "return", "steps": "int",
+                      "seeds": "seeds"},
+}  # fmt: skip
+
+LESSON_TITLES: dict[str, str] = {
+    "00_source_seeking_env": "The source-seeking world",
+    "01_experience_replay": "Experience replay",
+    "02_target_networks": "Target networks",
+    "03_ddpg_source_seeking": "DDPG finds the lost person",
+    "04_reward_shaping": "Reward shaping and the difficulties of DDPG",
+    "05_d3qn_atari": "D3QN on Atari",
+    "06_td3_mujoco": "TD3 on MuJoCo",
+}
+
+# Published anchors the comparison table sets beside this project's results (typed here, with their source,
+# because no notebook of this project produces them). For source seeking the anchor is the seed itself: its
+# DDPG did not converge (SEED_RESULTS["source_seeking"]).
+ANCHORS: dict[str, dict[str, str]] = {
+    "hopper": {"value": "3,564", "budget": "1M steps", "source": "TD3 paper, Fujimoto et al. 2018, Table 1"},
+    "humanoid": {"value": "≈ 5,000", "budget": "1M steps", "source": "CleanRL TD3 benchmark"},
+    "pong": {"value": "18.9", "budget": "50M frames", "source": "Nature DQN, Mnih et al. 2015"},
+    "breakout": {"value": "401", "budget": "50M frames", "source": "Nature DQN, Mnih et al. 2015"},
+}  # fmt: skip
+
+# What each seed itself reports for the same task (its text gives curves, not final numbers).
+SEED_RESULTS: dict[str, dict[str, str]] = {
+    "hopper": {"value": "rising curve, no final number", "budget": "1M steps (Hopper-v2)"},
+    "humanoid": {"value": "rising curve, no final number", "budget": "1M steps (Humanoid-v2)"},
+    "pong": {"value": "curve only, no final number", "budget": "10M steps = 40M frames"},
+    "breakout": {"value": "curve only, no final number", "budget": "5M steps = 20M frames"},
+    "source_seeking": {"value": "did not converge (eq. 6, 16, 17)", "budget": "300 epochs, AirSim"},
+    "source_seeking_baseline": {"value": "no baseline reported", "budget": "—"},
+}
+
+# The targets the issues set (rows of the comparison table say whether each is met).
+TARGETS: dict[tuple[str, str], tuple[str, float]] = {
+    ("04_reward_shaping", "success_rate_state"): (">=", 0.9),
+    ("04_reward_shaping", "success_rate_image"): (">=", 0.8),
+    ("05_d3qn_atari", "pong_eval_return"): (">=", 18.0),
+    ("05_d3qn_atari", "breakout_eval_return"): (">=", 30.0),
+    ("06_td3_mujoco", "hopper_eval_return"): (">=", 2500.0),
+    ("06_td3_mujoco", "humanoid_eval_return"): (">=", 1500.0),
+}
+
+
+def lesson_of(name: str) -> str:
+    """The lesson stem for ``"03"``, ``"03_ddpg_source_seeking"`` or a figure name ``"03_critic_loss"``."""
+    prefix = name.split("_", 1)[0]
+    for stem in REQUIRED_METRICS:
+        if stem == name or stem.split("_", 1)[0] == prefix:
+            return stem
+    raise KeyError(f"no lesson for {name!r}; lessons: {', '.join(REQUIRED_METRICS)}")
+
+
+def figures_dir(profile: str, root: Path | None = None) -> Path:
+    """Where ``profile`` writes: ``figures/`` for ``report``, ``build/figures/<profile>/`` otherwise.
+
+    The rule of ``seeklib.figures.figures_dir`` (``$SEEKLIB_ROOT`` overrides the root), without creating it.
+    """
+    check_profile(profile)
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
+    return root / "figures" if profile == "report" else root / "build" / "figures" / profile
+
+
+# --------------------------------------------------------------------------------------------------
+# Reading results files and sidecars
+# --------------------------------------------------------------------------------------------------
+def read_json(path: Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``, or ``None`` when there is no such file; bad JSON raises naming the file."""
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object with keys {', '.join(SIDECAR_KEYS)}")
+    return data
+
+
+def is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    mean = sum(values) / len(values)
+    var = sum((v - mean) ** 2 for v in values) / (len(values) - 1) if len(values) > 1 else 0.0
+    return mean, math.sqrt(var)
+
+
+def _num(v: float, kind: str) -> str:
+    if kind == "pct":
+        return f"{100 * v:.0f} %"
+    if kind == "int":
+        return f"{round(v):,}"
+    if kind == "return":
+        return f"{v:,.1f}"
+    if float(v).is_integer() and abs(v) < 1e15:
+        return f"{int(v):,}"
+    return f"{v:.4g}"
+
+
+def format_value(v: Any, kind: str = "num") -> str | None:
+    """Print a metric value; ``None`` when it holds no number (so it counts as not measured).
+
+    A list of numbers prints as ``mean ± std (n = k)`` (e.g. one value per seed), a ``{"mean", "std"}`` dict
+    as ``mean ± std``; ``kind="seeds"`` prints a list of seeds as ``3 (0, 1, 2)``.
+    """
+    if v is None:
+        return None
+    if kind == "seeds":
+        if isinstance(v, list) and v:
+            return f"{len(v)} seeds ({', '.join(str(s) for s in v)})"
+        return f"{v} seeds" if is_number(v) else None
+    if is_number(v):
+        return _num(v, kind)
+    if isinstance(v, list) and v and all(is_number(x) for x in v):
+        if len(v) == 1:
+            return _num(v[0], kind)
+        mean, std = _mean_std(v)
+        return f"{_num(mean, kind)} ± {_num(std, kind)} (n = {len(v)})"
+    if isinstance(v, dict) and is_number(v.get("mean")):
+        s = _num(v["mean"], kind)
+        if is_number(v.get("std")):
+            s += f" ± {_num(v['std'], kind)}"
+        return s
+    if isinstance(v, str) and v:
+        return v
+    return None
+
+
+def scalar_of(v: Any) -> float | None:
+    """The number a value stands for (the mean of a list or of a ``{"mean"}`` dict), else ``None``."""
+    if is_number(v):
+        return float(v)
+    if isinstance(v, list) and v and all(is_number(x) for x in v):
+        return _mean_std(v)[0]
+    if isinstance(v, dict) and is_number(v.get("mean")):
+        return float(v["mean"])
+    return None
+
+
+# --------------------------------------------------------------------------------------------------
+# Rendering
+# --------------------------------------------------------------------------------------------------
+@dataclass
+class Render:
+    """What one rendering of the template used and could not find."""
+
+    markdown: str = ""
+    figures_used: list[str] = field(default_factory=list)  # figure names, in order of appearance
+    missing_figures: list[str] = field(default_factory=list)
+    missing_metrics: list[tuple[str, str]] = field(default_factory=list)
+
+
+class ReportContext:
+    """The functions the template calls; each records what it used and what was missing."""
+
+    def __init__(self, source: Path, image_base: str):
+        self.source = Path(source)
+        self.image_base = image_base.rstrip("/") + "/" if image_base else ""
+        self.render = Render()
+        self._results: dict[str, dict | None] = {}
+
+    # -- data ---------------------------------------------------------------------------------------
+    def results(self, lesson: str) -> dict | None:
+        stem = lesson_of(lesson)
+        if stem not in self._results:
+            self._results[stem] = read_json(self.source / f"{stem}.json")
+        return self._results[stem]
+
+    def value(self, lesson: str, name: str) -> Any:
+        stem = lesson_of(lesson)
+        if name not in REQUIRED_METRICS[stem]:
+            raise KeyError(
+                f"the report reads metric {name!r} of {stem}, which REQUIRED_METRICS does not list "
+                f"(listed: {', '.join(REQUIRED_METRICS[stem]) or 'none'}); add it there"
+            )
+        res = self.results(stem)
+        return None if res is None else (res.get("metrics") or {}).get(name)
+
+    def _missing(self, stem: str, name: str) -> str:
+        if (stem, name) not in self.render.missing_metrics:
+            self.render.missing_metrics.append((stem, name))
+        return MISSING
+
+    # -- template functions --------------------------------------------------------------------------
+    def metric(self, lesson: str, name: str) -> str:
+        """One required metric, printed; *not yet measured* when no results file gives it."""
+        stem = lesson_of(lesson)
+        text = format_value(self.value(stem, name), REQUIRED_METRICS[stem][name])
+        return text if text is not None else self._missing(stem, name)
+
+    def figure(self, name: str, caption: str = "") -> str:
+        """A figure by name (``03_critic_loss``), with its caption and where it came from."""
+        if name not in self.render.figures_used:
+            self.render.figures_used.append(name)
+        png = self.source / f"{name}.png"
+        if not png.exists():
+            if name not in self.render.missing_figures:
+                self.render.missing_figures.append(name)
+            return f"> *Figure `{name}`: not yet made.*"
+        meta = read_json(self.source / f"{name}.json") or {}
+        caption = caption or meta.get("caption") or meta.get("title") or name.split("_", 1)[-1].replace("_", " ")
+        return f"![{caption}]({self.image_base}{name}.png)\n\n*{caption}* ({_provenance(meta)})"
+
+    def gallery(self, lesson: str) -> str:
+        """Every figure of a lesson that the template has not shown yet, in name order."""
+        stem = lesson_of(lesson)
+        prefix = stem.split("_", 1)[0] + "_"
+        names = sorted(
+            p.stem for p in self.source.glob(f"{prefix}*.png") if not p.name.startswith(".") and p.stem != stem
+        )
+        shown = [self.figure(n) for n in names if n not in self.render.figures_used]
+        if not shown and not any(n.startswith(prefix) for n in self.render.figures_used):
+            return f"> *No figures of `{stem}` yet.*"
+        return "\n\n".join(shown)
+
+    def results_table(self, lesson: str) -> str:
+        """All headline metrics of a lesson: the required ones first, then any others its file holds."""
+        stem = lesson_of(lesson)
+        res = self.results(stem)
+        metrics = (res or {}).get("metrics") or {}
+        rows = [f"| {name} | {self.metric(stem, name)} |" for name in REQUIRED_METRICS[stem]]
+        nested = []
+        for name, v in metrics.items():
+            if name in REQUIRED_METRICS[stem]:
+                continue
+            if isinstance(v, dict) and scalar_of(v) is None:
+                nested.append((name, v))
+                continue
+            text = format_value(v)
+            if text is not None:
+                rows.append(f"| {name} | {text} |")
+        if not rows and not nested:
+            return f"> *`figures/{stem}.json`: not yet measured.*" if res is None else "> *No metrics.*"
+        out = []
+        if rows:
+            out.append("| metric | value |\n| --- | --- |\n" + "\n".join(rows))
+        for name, table in nested:
+            out.append(f"**{name}**\n\n" + _dict_table(table))
+        if res is not None:
+            out.append(f"*From `figures/{stem}.json` ({_provenance(res)}).*")
+        return "\n\n".join(out)
+
+    def provenance_table(self) -> str:
+        """One row per lesson: where its results came from."""
+        rows = [
+            "| lesson | profile | commit | seeds | wall time | machine |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
+        for stem in REQUIRED_METRICS:
+            res = self.results(stem)
+            if res is None:
+                rows.append(f"| {stem} | {MISSING} | | | | |")
+                continue
+            seeds = res.get("seeds")
+            wall = res.get("wall_time_s")
+            rows.append(
+                f"| {stem} | {res.get('profile', '?')} | `{str(res.get('git_commit', '?'))[:12]}` | "
+                f"{format_value(seeds, 'seeds') or '—'} | "
+                f"{_hms(wall) if is_number(wall) else '—'} | {_machine(res.get('machine'))} |"
+            )
+        return "\n".join(rows)
+
+    def comparison_table(self) -> str:
+        """This project's results beside the seeds' and the published anchors, each with its budget."""
+        steps = self.metric("06", "steps")
+        frames = self.metric("05", "frames")
+        # (task, method, this project's metric, its budget, key into SEED_RESULTS, key into ANCHORS or None)
+        rows = [
+            ("Hopper-v5", "TD3", ("06", "hopper_eval_return"), f"{steps} steps", "hopper", "hopper"),
+            ("Humanoid-v5", "TD3", ("06", "humanoid_eval_return"), f"{steps} steps", "humanoid", "humanoid"),
+            ("PongNoFrameskip-v4", "D3QN", ("05", "pong_eval_return"), f"{frames} frames", "pong", "pong"),
+            ("BreakoutNoFrameskip-v4", "D3QN", ("05", "breakout_eval_return"), f"{frames} frames", "breakout",
+             "breakout"),
+            ("SourceSeeking-v0, reward eq. 6", "DDPG, seed's setting", ("03", "success_rate"),
+             "`report` profile", "source_seeking", None),
+            ("SourceSeeking-v0, state obs.", "DDPG + fixes", ("04", "success_rate_state"), "`report` profile",
+             "source_seeking", None),
+            ("SourceSeeking-v0, image obs.", "DDPG + fixes", ("04", "success_rate_image"), "`report` profile",
+             "source_seeking", None),
+            ("SourceSeeking-v0", "scripted searcher", ("04", "baseline_success_rate"), "no training",
+             "source_seeking_baseline", None),
+        ]  # fmt: skip
+        out = [
+            "| task | method | this project | budget | target (issue) | seed report | seed budget | "
+            "published anchor | anchor budget |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for task, method, (lesson, name), budget, seed_key, anchor_key in rows:
+            seed = SEED_RESULTS[seed_key]
+            anchor = ANCHORS[anchor_key] if anchor_key else {"value": "—", "source": "", "budget": "—"}
+            source = f" ({anchor['source']})" if anchor["source"] else ""
+            ours, target = self.metric(lesson, name), self.target(lesson, name)
+            out.append(
+                f"| {task} | {method} | {ours} | {budget} | {target} | "
+                f"{seed['value']} | {seed['budget']} | {anchor['value']}{source} | {anchor['budget']} |"
+            )
+        return "\n".join(out)
+
+    def target(self, lesson: str, name: str) -> str:
+        """``≥ 2,500: met`` / ``not met`` / ``not yet measured`` for a metric with a target in ``TARGETS``."""
+        stem = lesson_of(lesson)
+        if (stem, name) not in TARGETS:
+            return "—"
+        op, bound = TARGETS[(stem, name)]
+        kind = REQUIRED_METRICS[stem][name]
+        label = f"≥ {_num(bound, 'pct' if kind == 'pct' else 'num')}"
+        v = scalar_of(self.value(stem, name))
+        if v is None:
+            return f"{label}: {MISSING}"
+        return f"{label}: {'met' if v >= bound else '**not met**'}"
+
+    def anchor(self, key: str) -> str:
+        a = ANCHORS[key]
+        return f"{a['value']} at {a['budget']} ({a['source']})"
+
+
+def _dict_table(table: dict) -> str:
+    """A nested results dict as a table: ``{row: number}`` or ``{row: {column: number}}``."""
+    if all(isinstance(v, dict) for v in table.values()):
+        cols: list[str] = []
+        for v in table.values():
+            cols += [c for c in v if c not in cols]
+        lines = ["| | " + " | ".join(cols) + " |", "| --- |" + " --- |" * len(cols)]
+        for row, v in table.items():
+            cells = [format_value(v.get(c)) or "—" for c in cols]
+            lines.append(f"| {row} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+    lines = ["| | value |", "| --- | --- |"]
+    lines += [f"| {k} | {format_value(v) or '—'} |" for k, v in table.items()]
+    return "\n".join(lines)
+
+
+def _hms(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{s:02d}"
+
+
+def _machine(m: Any) -> str:
+    if not isinstance(m, dict):
+        return str(m) if m else "—"
+    parts = [m.get("cuda") or m.get("processor"), f"{m['cpu_count']} cores" if m.get("cpu_count") else None,
+             f"torch {m['torch']}" if m.get("torch") else None]  # fmt: skip
+    return ", ".join(str(p) for p in parts if p) or "—"
+
+
+def _provenance(meta: dict) -> str:
+    if not meta:
+        return "no sidecar"
+    commit = str(meta.get("git_commit", "?"))[:12]
+    return f"profile `{meta.get('profile', '?')}`, commit `{commit}`"
+
+
+def render(source: Path, image_base: str, template: Path | None = None, root: Path | None = None) -> Render:
+    """Render the report template against the results files and figures in ``source``."""
+    import jinja2
+
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
+    template = Path(template or root / "report" / "report.md.j2")
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(template.parent)),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        comment_start_string="{##",  # LaTeX never writes "{##"; it may write "{#"
+        comment_end_string="##}",
+        autoescape=False,
+    )
+    ctx = ReportContext(source, image_base)
+    names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "provenance_table",
+                                          "comparison_table", "target", "anchor")}  # fmt: skip
+    text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES)
+    ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
+    return ctx.render
+
+
+def to_html(markdown: str, title: str = "seeklib report") -> str:
+    """A standalone HTML page of the report (tables, math as TeX, MathJax when online)."""
+    import mistune
+
+    md = mistune.create_markdown(escape=False, plugins=["table", "math", "strikethrough", "footnotes"])
+    body = md(markdown)
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<style>
+body {{ max-width: 60rem; margin: 2rem auto; padding: 0 1rem; font: 16px/1.55 system-ui, sans-serif;
+color: #222; }}
+img {{ max-width: 100%; }} table {{ border-collapse: collapse; margin: 1rem 0; font-size: 0.92em; }}
+th, td {{ border: 1px solid #ccc; padding: 0.3rem 0.6rem; }} th {{ background: #f3f3f3; }}
+code {{ background: #f5f5f5; padding: 0 0.2rem; }} blockquote {{ color: #666; border-left: 3px solid #ddd;
+margin-left: 0; padding-left: 1rem; }}
+</style>
+<script>window.MathJax = {{ tex: {{ inlineMath: [["\\\\(", "\\\\)"], ["$", "$"]] }} }};</script>
+<script async src="https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-chtml.js"></script>
+</head><body>
+{body}
+</body></html>
+"""
+
+
+def build(profile: str = "report", out_dir: Path | None = None, root: Path | None = None) -> list[Path]:
+    """Build ``build/report/report.md`` + ``index.html`` (figures copied in) from ``profile``'s results.
+
+    In the ``report`` profile it also rewrites the committed ``report/README.md``. Returns the paths written.
+    """
+    check_profile(profile)
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
+    source = figures_dir(profile, root)
+    out = Path(out_dir or root / "build" / "report")
+    out.mkdir(parents=True, exist_ok=True)
+    result = render(source, "figures", root=root)
+    (out / "figures").mkdir(exist_ok=True)
+    for name in result.figures_used:
+        png = source / f"{name}.png"
+        if png.exists():
+            shutil.copy2(png, out / "figures" / png.name)
+    banner = "" if profile == "report" else (
+        f"> **Built from the `{profile}` profile** (`build/figures/{profile}/`): these numbers prove the "
+        "pipeline runs, they are not the report's results.\n\n"
+    )  # fmt: skip
+    md_path, html_path = out / "report.md", out / "index.html"
+    md_path.write_text(banner + result.markdown)
+    html_path.write_text(to_html(banner + result.markdown))
+    written = [md_path, html_path]
+    if profile == "report":
+        written.append(write_readme(root))
+    return written
+
+
+def readme_text(root: Path | None = None) -> str:
+    """What the committed ``report/README.md`` must hold: the template rendered against ``figures/``."""
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
+    return render(figures_dir("report", root), "../figures", root=root).markdown
+
+
+def write_readme(root: Path | None = None) -> Path:
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
+    path = root / "report" / "README.md"
+    path.write_text(readme_text(root))
+    return path
+
+
+# --------------------------------------------------------------------------------------------------
+# Provenance check
+# --------------------------------------------------------------------------------------------------
+def _sidecar_problems(path: Path, what: str) -> list[str]:
+    """Problems of one sidecar or results file (missing, bad JSON, missing keys, wrong profile)."""
+    try:
+        meta = read_json(path)
+    except ValueError as exc:
+        return [str(exc)]
+    if meta is None:
+        return [f"{what}: no sidecar {path.name}"]
+    problems = []
+    lacking = [k for k in SIDECAR_KEYS if k not in meta]
+    if lacking:
+        problems.append(f"{what}: {path.name} lacks {', '.join(lacking)}")
+    if meta.get("profile") != "report":
+        problems.append(f"{what}: made in profile {meta.get('profile')!r}, not 'report' ({path.name})")
+    return problems
+
+
+def check(root: Path | None = None, available: bool = False) -> tuple[list[str], list[str]]:
+    """Run the provenance check on the committed files; return ``(problems, notes)``.
+
+    ``available=True`` skips the lessons that have no results file yet (listed in the notes).
+    """
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
+    fig_dir = figures_dir("report", root)
+    problems: list[str] = []
+    notes: list[str] = []
+    lessons = list(REQUIRED_METRICS)
+    present = {s for s in lessons if (fig_dir / f"{s}.json").exists()}
+    checked = [s for s in lessons if s in present or not available]
+    skipped = [s for s in lessons if s not in checked]
+    if skipped:
+        notes.append(f"not checked (no results file yet): {', '.join(skipped)}")
+
+    try:
+        result = render(fig_dir, "../figures", root=root)
+    except Exception as exc:  # noqa: BLE001 - a template that does not render is a check failure, not a crash
+        return [f"report template does not render: {type(exc).__name__}: {exc}"], notes
+
+    # results files and the metrics the report reads
+    for stem in checked:
+        path = fig_dir / f"{stem}.json"
+        if stem not in present:
+            problems.append(f"{stem}: results file figures/{stem}.json is missing")
+            continue
+        problems += _sidecar_problems(path, f"{stem} results")
+        try:
+            metrics = (read_json(path) or {}).get("metrics") or {}
+        except ValueError:
+            continue
+        for name, kind in REQUIRED_METRICS[stem].items():
+            if format_value(metrics.get(name), kind) is None:
+                problems.append(f"{stem}: figures/{stem}.json lacks metric {name!r} the report reads")
+        if not any(n.startswith(stem[:3]) for n in result.figures_used):
+            problems.append(f"{stem}: no figure figures/{stem[:3]}*.png for the report")
+
+    # the figures the report uses
+    for name in result.figures_used:
+        if lesson_of(name) not in checked:
+            continue
+        if name in result.missing_figures:
+            problems.append(f"figure {name}: figures/{name}.png is missing")
+            continue
+        problems += _sidecar_problems(fig_dir / f"{name}.json", f"figure {name}")
+
+    # every committed figure, used or not, must have a report-profile sidecar
+    for png in sorted(fig_dir.glob("*.png")):
+        if png.stem not in result.figures_used:
+            problems += _sidecar_problems(png.with_suffix(".json"), f"figure {png.stem} (unused)")
+
+    # the committed Markdown must be what the template and the committed results give
+    readme = root / "report" / "README.md"
+    if not readme.exists():
+        problems.append("report/README.md is missing; run `python -m seeklib.report build --profile report`")
+    elif readme.read_text() != result.markdown:
+        problems.append("report/README.md is stale (it differs from the template rendered with figures/); "
+                        "run `python -m seeklib.report readme`")  # fmt: skip
+    if not available:
+        for stem, name in result.missing_metrics:
+            msg = f"{stem}: metric {name!r} not yet measured"
+            if not any(p.startswith(f"{stem}: ") for p in problems):
+                problems.append(msg)
+    return problems, notes
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m seeklib.report", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    b = sub.add_parser("build", help="render the report into build/report/ (and report/README.md for 'report')")
+    b.add_argument("--profile", default="report", help=f"one of {', '.join(PROFILES)} (default: report)")
+    sub.add_parser("readme", help="rewrite the committed report/README.md from figures/")
+    c = sub.add_parser("check", help="the provenance check of the committed figures and results")
+    c.add_argument("--available", action="store_true", help="check only lessons whose results are committed")
+    args = parser.parse_args(argv)
+    try:
+        if args.cmd == "build":
+            for path in build(args.profile):
+                print(f"wrote {path}")
+            return 0
+        if args.cmd == "readme":
+            print(f"wrote {write_readme()}")
+            return 0
+        problems, notes = check(available=args.available)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for note in notes:
+        print(f"note: {note}")
+    mode = "available lessons" if args.available else "all lessons"
+    if problems:
+        print(f"provenance check FAILED ({mode}): {len(problems)} problem(s)")
+        for p in problems:
+            print(f"  - {p}")
+        return 1
+    print(f"provenance check passed ({mode})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,163 @@
+"""The report build and its provenance check, on a fake project tree (no notebook is executed)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from seeklib import report
+
+REPO = Path(__file__).resolve().parents[1]
+PNG = bytes.fromhex(  # a valid 1x1 PNG
+    "89504e470d0a1a0a0000000d4948445200000001000000010806000000"
+    "1f15c4890000000d49444154789c6360000002000100e221bc330000000049454e44ae426082"
+)
+
+VALUES = {"pct": 0.95, "return": 123.4, "int": 500_000, "seeds": [0, 1, 2], "num": 1.5}
+
+
+def sidecar(notebook: str, metrics: dict, profile: str = "report") -> dict:
+    return {"notebook": notebook, "profile": profile, "git_commit": "0123456789abcdef", "seeds": [0, 1, 2],
+            "wall_time_s": 61.0, "machine": {"processor": "x86_64", "cpu_count": 2, "torch": "2.13"},
+            "metrics": metrics}  # fmt: skip
+
+
+def write_lesson(fig: Path, stem: str, profile: str = "report", drop: str | None = None) -> None:
+    """A complete results file and one figure with its sidecar for lesson ``stem``."""
+    metrics = {name: VALUES[kind] for name, kind in report.REQUIRED_METRICS[stem].items() if name != drop}
+    metrics.setdefault("extra_metric", 0.25)
+    (fig / f"{stem}.json").write_text(json.dumps(sidecar(stem, metrics, profile)))
+    name = f"{stem[:2]}_curve"
+    (fig / f"{name}.png").write_bytes(PNG)
+    (fig / f"{name}.json").write_text(json.dumps(sidecar(stem, {}, profile)))
+
+
+@pytest.fixture
+def project(tmp_path, monkeypatch):
+    """A project root with the real template and an empty ``figures/``; ``$SEEKLIB_ROOT`` points at it."""
+    (tmp_path / "report").mkdir()
+    shutil.copy(REPO / "report" / "report.md.j2", tmp_path / "report" / "report.md.j2")
+    (tmp_path / "figures").mkdir()
+    monkeypatch.setenv("SEEKLIB_ROOT", str(tmp_path))
+    return tmp_path
+
+
+def full(project: Path) -> Path:
+    fig = project / "figures"
+    for stem in report.REQUIRED_METRICS:
+        write_lesson(fig, stem)
+    report.write_readme(project)
+    return fig
+
+
+def test_format_value():
+    assert report.format_value(0.934, "pct") == "93 %"
+    assert report.format_value(3564.07, "return") == "3,564.1"
+    assert report.format_value(500000, "int") == "500,000"
+    assert report.format_value([1.0, 3.0], "return") == "2.0 ± 1.4 (n = 2)"
+    assert report.format_value({"mean": 0.5, "std": 0.1}, "pct") == "50 % ± 10 %"
+    assert report.format_value([0, 1, 2], "seeds") == "3 seeds (0, 1, 2)"
+    assert report.format_value(None, "pct") is None
+    assert report.format_value(float("nan")) is None
+    assert report.format_value(True) is None
+
+
+def test_complete_results_fill_every_number_and_pass_full_check(project):
+    full(project)
+    text = (project / "report" / "README.md").read_text()
+    assert report.MISSING not in text
+    assert "![curve](../figures/06_curve.png)" in text
+    assert "| extra_metric | 0.25 |" in text  # metrics beyond the required ones are shown too
+    assert "≥ 90 %: met" in text and "3,564" in text
+    problems, _ = report.check(project)
+    assert problems == []
+    assert report.main(["check"]) == 0
+
+
+def test_missing_metric_renders_not_measured_and_fails(project):
+    fig = full(project)
+    write_lesson(fig, "05_d3qn_atari", drop="pong_eval_return")
+    report.write_readme(project)
+    text = (project / "report" / "README.md").read_text()
+    assert f"| pong_eval_return | {report.MISSING} |" in text
+    problems, _ = report.check(project)
+    assert any("05_d3qn_atari" in p and "'pong_eval_return'" in p for p in problems), problems
+    problems, _ = report.check(project, available=True)  # its results file is committed, so checked here too
+    assert any("'pong_eval_return'" in p for p in problems)
+
+
+def test_available_mode_checks_only_committed_lessons(project):
+    write_lesson(project / "figures", "00_source_seeking_env")
+    report.write_readme(project)
+    problems, notes = report.check(project, available=True)
+    assert problems == [] and "06_td3_mujoco" in notes[0]
+    problems, _ = report.check(project)
+    assert any("figures/06_td3_mujoco.json is missing" in p for p in problems)
+    assert report.main(["check"]) == 1 and report.main(["check", "--available"]) == 0
+
+
+@pytest.mark.parametrize("defect", ["no_sidecar", "tutorial_figure", "tutorial_results", "stale_readme",
+                                    "bad_json", "orphan_png"])  # fmt: skip
+def test_provenance_defects_fail(project, defect):
+    fig = full(project)
+    if defect == "no_sidecar":
+        (fig / "03_curve.json").unlink()
+    elif defect == "tutorial_figure":
+        (fig / "03_curve.json").write_text(json.dumps(sidecar("03_ddpg_source_seeking", {}, "tutorial")))
+    elif defect == "tutorial_results":
+        write_lesson(fig, "03_ddpg_source_seeking", profile="tutorial")
+    elif defect == "stale_readme":
+        (project / "report" / "README.md").write_text("hand-edited\n")
+    elif defect == "bad_json":
+        (fig / "03_curve.json").write_text("{not json")
+    elif defect == "orphan_png":
+        (fig / "99_stray.png").write_bytes(PNG)
+    if defect != "stale_readme":
+        try:
+            report.write_readme(project)
+        except ValueError:
+            pass
+    problems, _ = report.check(project, available=True)
+    assert problems, defect
+    assert report.main(["check", "--available"]) == 1
+
+
+def test_template_cannot_read_an_unlisted_metric(project):
+    (project / "report" / "report.md.j2").write_text('{{ metric("05", "pong_typo") }}\n')
+    with pytest.raises(KeyError, match="REQUIRED_METRICS"):
+        report.render(project / "figures", "../figures", root=project)
+    problems, _ = report.check(project, available=True)
+    assert problems and "does not render" in problems[0]
+
+
+def test_build_writes_markdown_html_and_copies_figures(project):
+    full(project)
+    smoke = project / "build" / "figures" / "smoke"
+    smoke.mkdir(parents=True)
+    write_lesson(smoke, "01_experience_replay", profile="smoke")
+    paths = report.build("smoke", root=project)
+    out = project / "build" / "report"
+    assert paths == [out / "report.md", out / "index.html"]
+    md = (out / "report.md").read_text()
+    assert "Built from the `smoke` profile" in md and "![curve](figures/01_curve.png)" in md
+    assert (out / "figures" / "01_curve.png").exists()
+    html = (out / "index.html").read_text()
+    assert "<table>" in html and '<img src="figures/01_curve.png"' in html
+    readme_before = (project / "report" / "README.md").read_text()
+    assert report.build("report", root=project)[-1] == project / "report" / "README.md"
+    assert (project / "report" / "README.md").read_text() == readme_before
+
+
+def test_bad_profile_fails_clearly(project, capsys):
+    assert report.main(["build", "--profile", "nope"]) == 2
+    assert "valid profiles: smoke, tutorial, report, paper" in capsys.readouterr().err
+
+
+def test_committed_files_pass_the_available_check(monkeypatch):
+    """The check CI runs: every committed figure and results file has report-profile provenance."""
+    monkeypatch.delenv("SEEKLIB_ROOT", raising=False)
+    problems, _ = report.check(REPO, available=True)
+    assert problems == [], "\n".join(problems)
