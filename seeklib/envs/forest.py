@@ -1,0 +1,199 @@
+"""A procedurally generated forest: trunks with box canopies, the ground, and a person (the heat source).
+
+``generate_forest(rng, bank, ...)`` draws a :class:`Forest` (plain numpy data, no simulator), different for
+every random generator state; a :class:`ForestScene` holds the static pybullet bodies and moves them to a
+new forest in a few milliseconds. The world
+frame has its origin at the centre of the square area, x east, y north, z up, metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+TRUNK_RGBA = (0.40, 0.26, 0.13, 1.0)
+CANOPY_RGBA = (0.13, 0.45, 0.15, 1.0)
+GROUND_RGBA = (0.42, 0.55, 0.25, 1.0)
+PERSON_RGBA = (0.95, 0.20, 0.10, 1.0)
+PERSON_SIZE = (1.8, 0.5, 0.3)  # a person lying on the ground, m (length, width, height)
+
+
+@dataclass
+class Forest:
+    """One forest.
+
+    Attributes:
+        size: side of the square area (m); the area is ``[-size/2, size/2]^2``.
+        trunk_xy: (n, 2) trunk centres (m).
+        trunk_radius: (n,) trunk radii (m).
+        trunk_height: (n,) trunk heights (m); the canopy box sits on top of the trunk.
+        canopy_half: (n, 3) canopy box half extents (m).
+        canopy_bottom: (n,) height of each canopy's lower face (m).
+        source: (3,) the heat source, the centre of the person's body (m).
+        person_yaw: the person's orientation (rad).
+        start: (3,) the drone's start position (m).
+        start_yaw: the drone's start heading (rad, 0 = east).
+        slots: (n,) which tree of the scene's :class:`TreeBank` stands at each trunk position.
+    """
+
+    size: float
+    trunk_xy: np.ndarray
+    trunk_radius: np.ndarray
+    trunk_height: np.ndarray
+    canopy_half: np.ndarray
+    canopy_bottom: np.ndarray
+    source: np.ndarray
+    person_yaw: float
+    start: np.ndarray
+    start_yaw: float
+    slots: np.ndarray | None = None
+
+    @property
+    def n_trees(self) -> int:
+        return len(self.trunk_xy)
+
+
+@dataclass(frozen=True)
+class TreeBank:
+    """The tree models a scene owns: ``n`` trunks with canopies, drawn once (m).
+
+    Creating a pybullet body costs about 1 ms, so a scene creates its trees once and every episode only
+    moves them: each forest places the bank's trees, in a random order, at new positions.
+    """
+
+    radius: np.ndarray
+    height: np.ndarray
+    canopy_half: np.ndarray
+    canopy_bottom: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.radius)
+
+
+def make_tree_bank(n: int, *, seed: int = 2024, canopy_min_height: float = 5.5) -> TreeBank:
+    """``n`` tree models: trunk radius 0.15-0.4 m, height 7.5-12.5 m, box canopies 2.4-5 m wide on top,
+    their lower face at least ``canopy_min_height`` (keep it above the flight ceiling: canopies are
+    scenery, not obstacles). The same ``seed`` gives the same bank."""
+    rng = np.random.default_rng(seed)
+    radius = rng.uniform(0.15, 0.4, size=n)
+    height = rng.uniform(canopy_min_height + 2.0, canopy_min_height + 7.0, size=n)
+    depth = rng.uniform(1.5, 2.0, size=n)
+    bottom = np.maximum(height - depth, canopy_min_height)
+    half = np.column_stack([rng.uniform(1.2, 2.5, size=n), rng.uniform(1.2, 2.5, size=n), (height - bottom) / 2 + 0.5])
+    return TreeBank(radius=radius, height=height, canopy_half=half, canopy_bottom=bottom)
+
+
+def generate_forest(
+    rng: np.random.Generator,
+    bank: TreeBank,
+    *,
+    size: float = 100.0,
+    min_start_distance: float = 30.0,
+    start_altitude: float = 2.0,
+    tree_spacing: float = 3.0,
+    clearance: float = 3.0,
+    margin: float = 5.0,
+) -> Forest:
+    """Draw a forest of (up to) ``bank.n`` trees, a source and a start with ``rng``.
+
+    Args:
+        rng: the episode's generator; the same state gives the same forest.
+        bank: the tree models to place (a random permutation of them).
+        size: side of the square area (m), > 2 * margin.
+        min_start_distance: the least horizontal distance from start to source (m).
+        start_altitude: the drone's start height (m).
+        tree_spacing: the least distance between two trunk centres (m), so there is always a way through.
+        clearance: no trunk centre within this distance of the start or the source (m).
+        margin: start and source keep this distance from the area's border (m).
+
+    Trees that find no free spot after many tries are left out (rare below ~0.05 trees/m^2).
+    """
+    half = size / 2.0
+    if size <= 2 * margin:
+        raise ValueError(f"forest size {size} must exceed twice the margin ({margin})")
+    reach = (size - 2 * margin) * np.sqrt(2) * 0.8
+    if min_start_distance > reach:
+        raise ValueError(
+            f"min_start_distance {min_start_distance} m cannot be met in a {size} m forest (at most ~{reach:.0f} m)"
+        )
+    lo, hi = -half + margin, half - margin
+    while True:  # start and source: rejection sampling on the horizontal distance
+        start_xy = rng.uniform(lo, hi, size=2)
+        source_xy = rng.uniform(lo, hi, size=2)
+        if np.linalg.norm(source_xy - start_xy) >= min_start_distance:
+            break
+    # trunks: dart throwing with a minimum spacing (a cheap Poisson-disk sample)
+    n_target = bank.n
+    xy = np.empty((0, 2))
+    tries = 0
+    while len(xy) < n_target and tries < 50 * n_target + 100:
+        tries += 1
+        c = rng.uniform(-half, half, size=2)
+        if np.linalg.norm(c - start_xy) < clearance or np.linalg.norm(c - source_xy) < clearance:
+            continue
+        if len(xy) and np.min(np.sum((xy - c) ** 2, axis=1)) < tree_spacing**2:
+            continue
+        xy = np.vstack([xy, c])
+    order = rng.permutation(n_target)[: len(xy)]
+    return Forest(
+        size=float(size),
+        trunk_xy=xy,
+        trunk_radius=bank.radius[order],
+        trunk_height=bank.height[order],
+        canopy_half=bank.canopy_half[order],
+        canopy_bottom=bank.canopy_bottom[order],
+        source=np.array([source_xy[0], source_xy[1], PERSON_SIZE[2] / 2]),
+        person_yaw=float(rng.uniform(-np.pi, np.pi)),
+        start=np.array([start_xy[0], start_xy[1], start_altitude]),
+        start_yaw=float(rng.uniform(-np.pi, np.pi)),
+        slots=order,
+    )
+
+
+class ForestScene:
+    """The static pybullet bodies of a forest, created once and moved for every new forest.
+
+    Trunks, canopies and the ground collide; the person is visual only (flying over her is not a crash).
+    Bank trees a forest does not use are parked 100 m under the ground.
+    """
+
+    PARK_Z = -100.0
+
+    def __init__(self, client, bank: TreeBank, size: float):
+        p = self._p = client
+        self.bank = bank
+        half = size / 2.0
+        ground_col = p.createCollisionShape(p.GEOM_PLANE)
+        ground_vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[half + 30, half + 30, 0.01], rgbaColor=GROUND_RGBA)
+        self.ground = p.createMultiBody(0, ground_col, ground_vis, [0, 0, -0.01])
+        self.trunks, self.canopies = [], []
+        for i in range(bank.n):
+            r, h = float(bank.radius[i]), float(bank.height[i])
+            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=h)
+            vis = p.createVisualShape(p.GEOM_CYLINDER, radius=r, length=h, rgbaColor=TRUNK_RGBA)
+            self.trunks.append(p.createMultiBody(0, col, vis, [0, 0, self.PARK_Z]))
+            he = [float(v) for v in bank.canopy_half[i]]
+            ccol = p.createCollisionShape(p.GEOM_BOX, halfExtents=he)
+            cvis = p.createVisualShape(p.GEOM_BOX, halfExtents=he, rgbaColor=CANOPY_RGBA)
+            self.canopies.append(p.createMultiBody(0, ccol, cvis, [0, 0, self.PARK_Z]))
+        pvis = p.createVisualShape(p.GEOM_BOX, halfExtents=[s / 2 for s in PERSON_SIZE], rgbaColor=PERSON_RGBA)
+        self.person = p.createMultiBody(0, -1, pvis, [0, 0, self.PARK_Z])
+
+    def place(self, forest: Forest) -> None:
+        """Move the bodies to ``forest``'s trees and person."""
+        p = self._p
+        used = np.zeros(self.bank.n, dtype=bool)
+        ident = [0.0, 0.0, 0.0, 1.0]
+        for (x, y), slot in zip(forest.trunk_xy, forest.slots):
+            used[slot] = True
+            h = float(self.bank.height[slot])
+            p.resetBasePositionAndOrientation(self.trunks[slot], [float(x), float(y), h / 2], ident)
+            zc = float(self.bank.canopy_bottom[slot] + self.bank.canopy_half[slot, 2])
+            p.resetBasePositionAndOrientation(self.canopies[slot], [float(x), float(y), zc], ident)
+        for slot in np.flatnonzero(~used):
+            p.resetBasePositionAndOrientation(self.trunks[slot], [0.0, 0.0, self.PARK_Z], ident)
+            p.resetBasePositionAndOrientation(self.canopies[slot], [0.0, 0.0, self.PARK_Z], ident)
+        quat = p.getQuaternionFromEuler([0, 0, forest.person_yaw])
+        p.resetBasePositionAndOrientation(self.person, forest.source.tolist(), quat)
