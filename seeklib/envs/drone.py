@@ -11,6 +11,7 @@ form, so any step length gives the exact first-order response:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,29 +30,39 @@ class DroneState:
     yaw: float = 0.0
 
 
-def track_velocity(
-    position: np.ndarray, velocity: np.ndarray, v_cmd: np.ndarray, h: float, tau: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """One exact step of the first-order velocity lag; returns ``(new_position, new_velocity)``.
+def track_velocity(position, velocity, v_cmd, h: float, tau: float) -> tuple[list[float], list[float]]:
+    """One exact step of the first-order velocity lag; returns ``(new_position, new_velocity)`` as lists.
 
-    ``position``, ``velocity``, ``v_cmd``: (3,) arrays (m, m/s); ``h``: step (s) >= 0; ``tau``: lag (s) > 0.
+    ``position``, ``velocity``, ``v_cmd``: sequences of 3 floats (m, m/s); ``h``: step (s) >= 0;
+    ``tau``: lag (s) > 0. Plain-float math: it runs several times per control step.
     """
-    decay = np.exp(-h / tau)
-    dv = velocity - v_cmd
-    return position + v_cmd * h + dv * tau * (1.0 - decay), v_cmd + dv * decay
+    decay = math.exp(-h / tau)
+    gain = tau * (1.0 - decay)
+    new_pos, new_vel = [], []
+    for x, v, c in zip(position, velocity, v_cmd):
+        dv = float(v) - float(c)
+        new_pos.append(float(x) + float(c) * h + dv * gain)
+        new_vel.append(float(c) + dv * decay)
+    return new_pos, new_vel
 
 
-def turn_toward(yaw: float, velocity: np.ndarray, h: float, max_rate: float, min_speed: float = 0.3) -> float:
+def turn_toward(yaw: float, velocity, h: float, max_rate: float, min_speed: float = 0.3) -> float:
     """Turn ``yaw`` toward the horizontal direction of ``velocity`` by at most ``max_rate * h`` (rad).
 
     Below ``min_speed`` (m/s) the heading is kept: a hovering drone has no direction of travel.
+    Returns the new yaw in [-pi, pi).
     """
-    if np.hypot(velocity[0], velocity[1]) < min_speed:
+    vx, vy = float(velocity[0]), float(velocity[1])
+    if math.hypot(vx, vy) < min_speed:
         return yaw
-    target = np.arctan2(velocity[1], velocity[0])
-    err = (target - yaw + np.pi) % (2 * np.pi) - np.pi
-    step = np.clip(err, -max_rate * h, max_rate * h)
-    return float((yaw + step + np.pi) % (2 * np.pi) - np.pi)
+    err = (math.atan2(vy, vx) - yaw + math.pi) % (2 * math.pi) - math.pi
+    step = max(-max_rate * h, min(max_rate * h, err))
+    return (yaw + step + math.pi) % (2 * math.pi) - math.pi
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """The quaternion (x, y, z, w) of a rotation by ``yaw`` about z."""
+    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
 
 def build_drone(client, position) -> int:

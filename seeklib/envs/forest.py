@@ -124,18 +124,20 @@ def generate_forest(
         source_xy = rng.uniform(lo, hi, size=2)
         if np.linalg.norm(source_xy - start_xy) >= min_start_distance:
             break
-    # trunks: dart throwing with a minimum spacing (a cheap Poisson-disk sample)
+    # trunks: dart throwing with a minimum spacing (a cheap Poisson-disk sample), plain floats for speed
     n_target = bank.n
-    xy = np.empty((0, 2))
-    tries = 0
-    while len(xy) < n_target and tries < 50 * n_target + 100:
-        tries += 1
-        c = rng.uniform(-half, half, size=2)
-        if np.linalg.norm(c - start_xy) < clearance or np.linalg.norm(c - source_xy) < clearance:
+    sx, sy, qx, qy = (float(v) for v in (*start_xy, *source_xy))
+    c2, s2 = clearance**2, tree_spacing**2
+    placed: list[tuple[float, float]] = []
+    for x, y in rng.uniform(-half, half, size=(30 * n_target + 100, 2)).tolist():
+        if len(placed) == n_target:
+            break
+        if (x - sx) ** 2 + (y - sy) ** 2 < c2 or (x - qx) ** 2 + (y - qy) ** 2 < c2:
             continue
-        if len(xy) and np.min(np.sum((xy - c) ** 2, axis=1)) < tree_spacing**2:
+        if any((x - u) ** 2 + (y - v) ** 2 < s2 for u, v in placed):
             continue
-        xy = np.vstack([xy, c])
+        placed.append((x, y))
+    xy = np.array(placed, dtype=np.float64).reshape(-1, 2)
     order = rng.permutation(n_target)[: len(xy)]
     return Forest(
         size=float(size),

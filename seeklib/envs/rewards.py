@@ -15,6 +15,7 @@ values. Symbols, as in the seed (``003_17e5386167380c6e.txt``, section 3.1 and 4
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,8 +33,8 @@ def signal_strength(d, alpha: float = ALPHA):
     ``d``: distance(s) in m (float or array, >= 0). Returns the same shape; ``s`` is in (0, 10],
     10 at the source, 1/(100 alpha + 0.1) ~ 0.91 at 100 m with alpha = 0.01.
     """
-    if np.ndim(d) == 0:
-        return 1.0 / (alpha * float(d) + 0.1)
+    if isinstance(d, (float, int)):
+        return 1.0 / (alpha * d + 0.1)
     return 1.0 / (alpha * np.asarray(d, dtype=np.float64) + 0.1)
 
 
@@ -42,14 +43,20 @@ def distance_from_signal(s, alpha: float = ALPHA):
     return (1.0 / np.asarray(s, dtype=np.float64) - 0.1) / alpha
 
 
+def _norm(v) -> float:
+    return math.sqrt(sum(float(x) * float(x) for x in v))
+
+
 def cosine_similarity(p, v, eps: float = 1e-8) -> float:
-    """``p . v / (|p| |v|)`` in [-1, 1]; 0 when either vector is (nearly) zero (eq. 14)."""
-    p = np.asarray(p, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
-    denom = float(np.linalg.norm(p) * np.linalg.norm(v))
+    """``p . v / (|p| |v|)`` in [-1, 1]; 0 when either vector is (nearly) zero (eq. 14).
+
+    ``p``, ``v``: sequences of 3 floats (lists, tuples or arrays). Plain-float math: this runs every step.
+    """
+    denom = _norm(p) * _norm(v)
     if denom < eps:
         return 0.0
-    return float(np.clip(p @ v / denom, -1.0, 1.0))
+    dot = sum(float(a) * float(b) for a, b in zip(p, v))
+    return max(-1.0, min(1.0, dot / denom))
 
 
 def reward_explore(d_start: float, d_max: float) -> float:
@@ -64,7 +71,7 @@ def reward_directional(p, v) -> float:
 
 def reward_magnitude(v, d: float, d_max: float) -> float:
     """Eq. 15: ``R^magnitude = -|v|_2 * d_max / (d + 100)``."""
-    return -float(np.linalg.norm(v)) * d_max / (d + 100.0)
+    return -_norm(v) * d_max / (d + 100.0)
 
 
 def reward_eq6(d: float, d_max: float) -> float:
@@ -72,14 +79,19 @@ def reward_eq6(d: float, d_max: float) -> float:
     return -(d / d_max)
 
 
-def reward_eq16(d: float, d_start: float, d_max: float, p, v) -> float:
-    """Eq. 16: ``R = -(d/d_max)^0.4 + 0.07 (d_start/d_max) + 0.1 cos(P, v) (d/d_max)``."""
-    return -((d / d_max) ** 0.4) + 0.07 * (d_start / d_max) + 0.1 * cosine_similarity(p, v) * (d / d_max)
+def reward_eq16(d: float, d_start: float, d_max: float, p, v, cos_pv: float | None = None) -> float:
+    """Eq. 16: ``R = -(d/d_max)^0.4 + 0.07 (d_start/d_max) + 0.1 cos(P, v) (d/d_max)``.
+
+    ``cos_pv`` may pass a precomputed ``cosine_similarity(p, v)``.
+    """
+    c = cosine_similarity(p, v) if cos_pv is None else cos_pv
+    return -((d / d_max) ** 0.4) + 0.07 * (d_start / d_max) + 0.1 * c * (d / d_max)
 
 
-def reward_eq17(d: float, d_max: float, p, v) -> float:
+def reward_eq17(d: float, d_max: float, p, v, cos_pv: float | None = None) -> float:
     """Eq. 17: ``R = -(d/d_max) + 0.5 cos(P, v) - 1e-4 |v|_2 (d_max / (d + 100))``."""
-    return -(d / d_max) + 0.5 * cosine_similarity(p, v) - 1e-4 * float(np.linalg.norm(v)) * (d_max / (d + 100.0))
+    c = cosine_similarity(p, v) if cos_pv is None else cos_pv
+    return -(d / d_max) + 0.5 * c - 1e-4 * _norm(v) * (d_max / (d + 100.0))
 
 
 @dataclass(frozen=True)

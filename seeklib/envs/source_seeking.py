@@ -19,7 +19,7 @@ from gymnasium import spaces
 from pybullet_utils import bullet_client
 
 from seeklib.envs import rewards as R
-from seeklib.envs.drone import DRONE_RADIUS, build_drone, track_velocity, turn_toward
+from seeklib.envs.drone import DRONE_RADIUS, build_drone, track_velocity, turn_toward, yaw_quaternion
 from seeklib.envs.forest import Forest, ForestScene, generate_forest, make_tree_bank
 
 OBS_MODES: tuple[str, ...] = ("state", "image")
@@ -275,8 +275,9 @@ class SourceSeekingEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
 
         ang = 2 * np.pi * np.arange(self.n_rays) / max(self.n_rays, 1)
-        self._ray_dirs = np.column_stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)])
+        self._ray_dirs2d = [(math.cos(t), math.sin(t)) for t in ang]
         self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._cid = self._p._client
         self.tree_bank = make_tree_bank(int(round(self.tree_density * self.forest_size**2)))
         self._scene = ForestScene(self._p, self.tree_bank, self.forest_size)
         self._drone = build_drone(self._p, [0.0, 0.0, ForestScene.PARK_Z])
@@ -299,37 +300,36 @@ class SourceSeekingEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        rng = self.np_random
-        f = generate_forest(rng, self.tree_bank, size=self.forest_size, min_start_distance=self.min_start_distance)
+        f = generate_forest(
+            self.np_random, self.tree_bank, size=self.forest_size, min_start_distance=self.min_start_distance
+        )
         self._forest = f
+        self._source = [float(x) for x in f.source]
         self._scene.place(f)
-        quat = self._p.getQuaternionFromEuler([0.0, 0.0, f.start_yaw])
-        self._p.resetBasePositionAndOrientation(self._drone, f.start.tolist(), quat)
+        self._pos = [float(x) for x in f.start]
+        self._vel = [0.0, 0.0, 0.0]
+        self._yaw = float(f.start_yaw)
+        self._start = list(self._pos)
+        self._p.resetBasePositionAndOrientation(self._drone, self._pos, yaw_quaternion(self._yaw))
         self._map_base = None
 
-        self._pos = f.start.astype(np.float64).copy()
-        self._vel = np.zeros(3)
-        self._yaw = f.start_yaw
-        self._start = self._pos.copy()
         half = f.size / 2
         corners = np.array([[sx * half, sy * half, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0, self.ceiling)])
         self.d_max = float(np.max(np.linalg.norm(corners - f.source, axis=1)))
-        self._d = float(np.linalg.norm(self._pos - f.source))
+        self._d = math.dist(self._pos, self._source)
         self.d_initial = self._d
         self.max_steps = int(math.ceil(self.horizon_factor * self._d / (self.max_speed * self.dt)))
         self._steps = 0
-        self._trajectory = [self._pos.copy()]
+        self._trajectory = [list(self._pos)]
 
         K = self.HISTORY
         s = self._measure(self._d)
         self._log_s = deque([math.log(s)] * (K + 1), maxlen=K + 1)
         self._raw_s = deque([s] * K, maxlen=K)
-        self._vel_hist = deque([np.zeros(3)] * K, maxlen=K)
-        self._last_action = np.zeros(3)
-        self._collision = False
-        self._out = False
-        self._success = False
-        self._terms = self._reward_terms(self._d, self._d, np.zeros(3), False, False, False)
+        self._vel_hist = deque([(0.0, 0.0, 0.0)] * K, maxlen=K)
+        self._last_action = (0.0, 0.0, 0.0)
+        self._collision = self._out = self._success = False
+        self._terms = self._reward_terms(self._d, self._d, (0.0, 0.0, 0.0), False, False, False)
         if self.obs_mode == "image":
             frame = self._camera_frame()
             self._frames = deque([frame] * K, maxlen=K)
@@ -341,34 +341,32 @@ class SourceSeekingEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (3,):
             raise ValueError(f"action must have shape (3,) (vx, vy, vz in [-1, 1]), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {action!r}")
-        a = np.clip(a, -1.0, 1.0)
-        v_cmd = a * self._speed_scale
+        a = [min(1.0, max(-1.0, x)) for x in a.tolist()]
+        v_cmd = [a[0] * self.max_speed, a[1] * self.max_speed, a[2] * self.max_vertical_speed]
         d_prev = self._d
 
-        p = self._p
+        pb, cid, drone = pybullet, self._cid, self._drone
         h = self.dt / self.substeps
-        start_pos = self._pos.copy()
+        start_pos = self._pos
         collision = False
         for _ in range(self.substeps):
             self._pos, self._vel = track_velocity(self._pos, self._vel, v_cmd, h, self.tau)
             self._yaw = turn_toward(self._yaw, self._vel, h, self.max_yaw_rate)
-            p.resetBasePositionAndOrientation(
-                self._drone, self._pos.tolist(), p.getQuaternionFromEuler([0.0, 0.0, self._yaw])
-            )
-            p.performCollisionDetection()
-            if p.getContactPoints(bodyA=self._drone):
+            pb.resetBasePositionAndOrientation(drone, self._pos, yaw_quaternion(self._yaw), physicsClientId=cid)
+            pb.performCollisionDetection(physicsClientId=cid)
+            if pb.getContactPoints(bodyA=drone, physicsClientId=cid):
                 collision = True
                 break
         self._steps += 1
-        self._trajectory.append(self._pos.copy())
-        f = self._forest
-        d = float(np.linalg.norm(self._pos - f.source))
+        pos = self._pos
+        self._trajectory.append(list(pos))
+        d = math.dist(pos, self._source)
         self._d = d
-        half = f.size / 2
-        out = bool(abs(self._pos[0]) > half or abs(self._pos[1]) > half or self._pos[2] > self.ceiling)
-        success = bool(d <= self.success_radius and not collision)
+        half = self.forest_size / 2
+        out = abs(pos[0]) > half or abs(pos[1]) > half or pos[2] > self.ceiling
+        success = d <= self.success_radius and not collision
         terminated = success or collision or out
         truncated = (not terminated) and self._steps >= self.max_steps
         self._collision, self._out, self._success = collision, out, success
@@ -376,7 +374,7 @@ class SourceSeekingEnv(gym.Env):
         s = self._measure(d)
         self._log_s.append(math.log(s))
         self._raw_s.append(s)
-        self._vel_hist.append((self._pos - start_pos) / self.dt)
+        self._vel_hist.append(tuple((x1 - x0) / self.dt for x0, x1 in zip(start_pos, pos)))
         self._last_action = a
         self._terms = self._reward_terms(d_prev, d, v_cmd, success, collision or out, terminated)
         reward = self._terms[self.reward_name]
@@ -386,60 +384,62 @@ class SourceSeekingEnv(gym.Env):
 
     # ------------------------------------------------------------------------------------------------
     def _measure(self, d: float) -> float:
-        """The sensor reading of eq. 7 with optional multiplicative noise, kept within (0, 10]."""
+        """The sensor reading of eq. 7 with optional multiplicative noise, kept within [S_MIN, S_MAX]."""
         s = R.signal_strength(d, self.alpha)
         if self.signal_noise > 0:
             s *= 1.0 + self.signal_noise * float(self.np_random.standard_normal())
         return min(max(s, self.S_MIN), self.S_MAX)
 
     def _reward_terms(self, d_prev, d, v_cmd, success, crashed, terminated) -> dict[str, float]:
-        d_start = float(np.linalg.norm(self._pos - self._start))
-        P = self._forest.source - self._pos
-        shaped, parts = self.shaped(d_prev, d, self.d_max, success, crashed, terminated)
+        d_max = self.d_max
+        d_start = math.dist(self._pos, self._start)
+        P = [s - x for s, x in zip(self._source, self._pos)]
+        cos_pv = R.cosine_similarity(P, v_cmd)
+        shaped, parts = self.shaped(d_prev, d, d_max, success, crashed, terminated)
         return {
-            "eq6": R.reward_eq6(d, self.d_max),
-            "eq16": R.reward_eq16(d, d_start, self.d_max, P, v_cmd),
-            "eq17": R.reward_eq17(d, self.d_max, P, v_cmd),
+            "eq6": R.reward_eq6(d, d_max),
+            "eq16": R.reward_eq16(d, d_start, d_max, P, v_cmd, cos_pv),
+            "eq17": R.reward_eq17(d, d_max, P, v_cmd, cos_pv),
             "shaped": shaped,
-            "d_over_dmax": d / self.d_max,
-            "explore": R.reward_explore(d_start, self.d_max),
-            "directional": R.reward_directional(P, v_cmd),
-            "magnitude": R.reward_magnitude(v_cmd, d, self.d_max),
+            "d_over_dmax": d / d_max,
+            "explore": R.reward_explore(d_start, d_max),
+            "directional": cos_pv,
+            "magnitude": R.reward_magnitude(v_cmd, d, d_max),
             "task": parts["task"],
             "shaping": parts["shaping"],
             "phi": parts["phi"],
         }
 
-    def _ranges(self) -> np.ndarray:
+    def _ranges(self) -> list[float]:
+        """Range-finder readings / ray_range, in [0, 1] (1: nothing within ``ray_range``)."""
         if self.n_rays == 0:
-            return np.zeros(0)
-        start = self._pos + (DRONE_RADIUS + 0.01) * self._ray_dirs
-        end = self._pos + self.ray_range * self._ray_dirs
-        hits = self._p.rayTestBatch(start.tolist(), end.tolist())
-        frac = np.array([h[2] if h[0] >= 0 else 1.0 for h in hits])
-        reach = DRONE_RADIUS + 0.01 + frac * (self.ray_range - DRONE_RADIUS - 0.01)
-        return reach / self.ray_range
+            return []
+        x, y, z = self._pos
+        r0, r1 = DRONE_RADIUS + 0.01, self.ray_range
+        dirs = self._ray_dirs2d
+        starts = [(x + r0 * c, y + r0 * s_, z) for c, s_ in dirs]
+        ends = [(x + r1 * c, y + r1 * s_, z) for c, s_ in dirs]
+        hits = pybullet.rayTestBatch(starts, ends, physicsClientId=self._cid)
+        scale = (r1 - r0) / r1
+        return [r0 / r1 + (hit[2] if hit[0] >= 0 else 1.0) * scale for hit in hits]
 
     def _state(self) -> np.ndarray:
-        log_s = np.fromiter(self._log_s, dtype=np.float64, count=self.HISTORY + 1)
-        vel = np.concatenate(list(self._vel_hist)) / np.tile(self._speed_scale, self.HISTORY)
-        x = np.concatenate(
-            [
-                log_s[-1:],
-                100.0 * np.diff(log_s),
-                vel,
-                self._last_action,
-                [self._pos[2] / self.ceiling, math.cos(self._yaw), math.sin(self._yaw)],
-                self._ranges(),
-            ]
-        )
-        return x.astype(np.float32)
+        log_s = list(self._log_s)
+        vmax, vz = self.max_speed, self.max_vertical_speed
+        x = [log_s[-1]]
+        x += [100.0 * (b - a) for a, b in zip(log_s[:-1], log_s[1:])]
+        for vx, vy, vz_ in self._vel_hist:
+            x += [vx / vmax, vy / vmax, vz_ / vz]
+        x += self._last_action
+        x += [self._pos[2] / self.ceiling, math.cos(self._yaw), math.sin(self._yaw)]
+        x += self._ranges()
+        return np.array(x, dtype=np.float32)
 
     def _obs(self):
         if self.obs_mode == "state":
             return self._state()
         obs = {
-            "image": np.concatenate(list(self._frames), axis=0),
+            "image": np.concatenate(self._frames, axis=0),
             "sensor": np.array(self._raw_s, dtype=np.float32),
         }
         if self.image_state:
@@ -449,15 +449,15 @@ class SourceSeekingEnv(gym.Env):
     def _info(self) -> dict[str, Any]:
         return {
             "distance": self._d,
-            "distance_start": float(np.linalg.norm(self._pos - self._start)),
+            "distance_start": math.dist(self._pos, self._start),
             "d_max": self.d_max,
             "signal": R.signal_strength(self._d, self.alpha),
             "signal_measured": self._raw_s[-1],
             "is_success": self._success,
             "collision": self._collision,
             "out_of_area": self._out,
-            "position": self._pos.copy(),
-            "velocity": self._vel.copy(),
+            "position": np.array(self._pos),
+            "velocity": np.array(self._vel),
             "yaw": self._yaw,
             "step": self._steps,
             "max_steps": self.max_steps,
@@ -470,12 +470,13 @@ class SourceSeekingEnv(gym.Env):
         p = self._p
         n = size or self.image_size
         fwd = np.array([math.cos(self._yaw), math.sin(self._yaw), 0.0])
+        pos = np.array(self._pos)
         if chase:
-            eye = self._pos - 7.0 * fwd + np.array([0.0, 0.0, 3.5])
-            target = self._pos + 2.0 * fwd
+            eye = pos - 7.0 * fwd + np.array([0.0, 0.0, 3.5])
+            target = pos + 2.0 * fwd
             proj = p.computeProjectionMatrixFOV(fov=70.0, aspect=1.0, nearVal=0.1, farVal=80.0)
         else:
-            eye = self._pos + (DRONE_RADIUS + 0.05) * fwd
+            eye = pos + (DRONE_RADIUS + 0.05) * fwd
             target = eye + fwd + np.array([0.0, 0.0, -0.15])
             proj = self._proj
         view = p.computeViewMatrix(eye.tolist(), target.tolist(), [0.0, 0.0, 1.0])
