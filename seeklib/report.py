@@ -15,7 +15,8 @@
 
 Every metric the report reads is named once, in ``REQUIRED_METRICS`` below; the template can read no other
 (it fails at once), and each lesson's results table shows all of them. A value that no results file gives
-renders as *not yet measured* and makes the full check fail.
+renders as *not yet measured* and makes the full check fail. The figures a lesson must show are named in
+``REQUIRED_FIGURES``; every other figure ``figures/NN_*.png`` of the lesson is shown after them.
 """
 
 from __future__ import annotations
@@ -54,6 +55,16 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
     "06_td3_mujoco": {"hopper_eval_return": "return", "humanoid_eval_return": "return", "steps": "int",
                       "seeds": "seeds"},
 }  # fmt: skip
+
+# Figures the report must show, per lesson, with their captions (shown first in the lesson's section; every
+# other figure of the lesson follows). A missing one renders as "not yet made" and fails the check.
+REQUIRED_FIGURES: dict[str, dict[str, str]] = {
+    "03_ddpg_source_seeking": {
+        "03_fig2_reward": "Reward vs training iterations, reward eq. 6 (the seed's figure 2)",
+        "03_fig3_policy_loss": "Policy loss vs training iterations, reward eq. 6 (the seed's figure 3)",
+        "03_fig4_critic_loss": "Critic loss vs training iterations, reward eq. 6 (the seed's figure 4)",
+    },
+}
 
 LESSON_TITLES: dict[str, str] = {
     "00_source_seeking_env": "The source-seeking world",
@@ -258,13 +269,14 @@ class ReportContext:
         return f"![{caption}]({self.image_base}{name}.png)\n\n*{caption}* ({_provenance(meta)})"
 
     def gallery(self, lesson: str) -> str:
-        """Every figure of a lesson that the template has not shown yet, in name order."""
+        """The lesson's ``REQUIRED_FIGURES``, then every other figure of it not shown yet, in name order."""
         stem = lesson_of(lesson)
         prefix = stem.split("_", 1)[0] + "_"
         names = sorted(
             p.stem for p in self.source.glob(f"{prefix}*.png") if not p.name.startswith(".") and p.stem != stem
         )
-        shown = [self.figure(n) for n in names if n not in self.render.figures_used]
+        shown = [self.figure(n, c) for n, c in REQUIRED_FIGURES.get(stem, {}).items()]
+        shown += [self.figure(n) for n in names if n not in self.render.figures_used]
         if not shown and not any(n.startswith(prefix) for n in self.render.figures_used):
             return f"> *No figures of `{stem}` yet.*"
         return "\n\n".join(shown)
@@ -556,7 +568,11 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
 
     # the figures the report uses
     for name in result.figures_used:
-        if lesson_of(name) not in checked:
+        try:
+            if lesson_of(name) not in checked:
+                continue
+        except KeyError as exc:
+            problems.append(f"figure {name}: {exc.args[0]}")
             continue
         if name in result.missing_figures:
             problems.append(f"figure {name}: figures/{name}.png is missing")

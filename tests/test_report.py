@@ -30,9 +30,9 @@ def write_lesson(fig: Path, stem: str, profile: str = "report", drop: str | None
     metrics = {name: VALUES[kind] for name, kind in report.REQUIRED_METRICS[stem].items() if name != drop}
     metrics.setdefault("extra_metric", 0.25)
     (fig / f"{stem}.json").write_text(json.dumps(sidecar(stem, metrics, profile)))
-    name = f"{stem[:2]}_curve"
-    (fig / f"{name}.png").write_bytes(PNG)
-    (fig / f"{name}.json").write_text(json.dumps(sidecar(stem, {}, profile)))
+    for name in [f"{stem[:2]}_curve", *report.REQUIRED_FIGURES.get(stem, {})]:
+        (fig / f"{name}.png").write_bytes(PNG)
+        (fig / f"{name}.json").write_text(json.dumps(sidecar(stem, {}, profile)))
 
 
 @pytest.fixture
@@ -100,7 +100,7 @@ def test_available_mode_checks_only_committed_lessons(project):
 
 
 @pytest.mark.parametrize("defect", ["no_sidecar", "tutorial_figure", "tutorial_results", "stale_readme",
-                                    "bad_json", "orphan_png"])  # fmt: skip
+                                    "bad_json", "orphan_png", "required_figure_missing"])  # fmt: skip
 def test_provenance_defects_fail(project, defect):
     fig = full(project)
     if defect == "no_sidecar":
@@ -115,6 +115,8 @@ def test_provenance_defects_fail(project, defect):
         (fig / "03_curve.json").write_text("{not json")
     elif defect == "orphan_png":
         (fig / "99_stray.png").write_bytes(PNG)
+    elif defect == "required_figure_missing":
+        (fig / "03_fig3_policy_loss.png").unlink()
     if defect != "stale_readme":
         try:
             report.write_readme(project)
