@@ -1,0 +1,10 @@
+"""Shared test set-up: one thread (the machine has 2 cores and CI runs notebooks beside tests), headless."""
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import torch  # noqa: E402
+
+torch.set_num_threads(1)

@@ -1,0 +1,148 @@
+"""Replay buffers: wrap-around, terminated/truncated kept apart, the sum tree and PER against brute force."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from seeklib.buffers import PrioritizedReplayBuffer, ReplayBuffer, SumTree
+
+BOX = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+DISCRETE = gym.spaces.Discrete(4)
+
+
+def fill(buf, n):
+    for i in range(n):
+        buf.add(np.full(3, i, np.float32), i % 4, float(i), np.full(3, i + 1, np.float32), i % 5 == 0, i % 7 == 0)
+
+
+def test_ring_buffer_wraps_and_keeps_newest():
+    buf = ReplayBuffer(5, BOX, DISCRETE, seed=0)
+    fill(buf, 12)
+    assert len(buf) == 5 and buf.pos == 12 % 5
+    assert sorted(buf.rewards.tolist()) == [7.0, 8.0, 9.0, 10.0, 11.0]
+    # every stored transition is internally consistent after wrap-around
+    for i in range(5):
+        r = int(buf.rewards[i])
+        assert buf.obs[""][i][0] == r and buf.next_obs[""][i][0] == r + 1 and buf.actions[i] == r % 4
+
+
+def test_terminated_and_truncated_are_kept_apart():
+    buf = ReplayBuffer(100, BOX, DISCRETE, seed=0)
+    fill(buf, 30)
+    b = buf.sample(30)
+    r = b.rewards.astype(int)
+    np.testing.assert_array_equal(b.terminated, (r % 5 == 0).astype(np.float32))
+    np.testing.assert_array_equal(b.truncated, (r % 7 == 0).astype(np.float32))
+    # a transition both terminal and truncated (i = 0) keeps both flags
+    assert b.terminated[r == 0].all() and b.truncated[r == 0].all()
+
+
+def test_dict_observations_and_uint8_images_stay_compact():
+    space = gym.spaces.Dict({"image": gym.spaces.Box(0, 255, (12, 8, 8), np.uint8),
+                             "sensor": gym.spaces.Box(0, 10, (4,), np.float32)})
+    buf = ReplayBuffer(10, space, gym.spaces.Box(-1, 1, (3,), np.float32), seed=0)
+    assert buf.obs["image"].dtype == np.uint8 and buf.obs["image"].nbytes == 10 * 12 * 8 * 8
+    o = space.sample()
+    buf.add(o, np.zeros(3, np.float32), 1.0, o, False, False)
+    b = buf.sample(1)
+    np.testing.assert_array_equal(b.obs["image"][0], o["image"])
+    t = b.to_torch()
+    assert t.obs["image"].dtype.is_floating_point is False and tuple(t.obs["sensor"].shape) == (1, 4)
+
+
+def test_bad_input_fails_clearly():
+    buf = ReplayBuffer(10, BOX, DISCRETE)
+    with pytest.raises(ValueError, match=r"cannot sample 4 transitions from a buffer holding 0; valid batch sizes"):
+        buf.sample(4)
+    with pytest.raises(ValueError, match=r"obs has shape \(2,\), expected \(3,\)"):
+        buf.add(np.zeros(2), 0, 0.0, np.zeros(3), False, False)
+    with pytest.raises(ValueError, match="capacity must be a positive"):
+        ReplayBuffer(0, BOX, DISCRETE)
+    with pytest.raises(ValueError, match="alpha must be in"):
+        PrioritizedReplayBuffer(10, BOX, DISCRETE, alpha=2.0)
+
+
+def test_buffer_state_round_trip():
+    buf = PrioritizedReplayBuffer(8, BOX, DISCRETE, seed=0)
+    fill(buf, 11)
+    buf.update_priorities([0, 1], [3.0, 0.5])
+    other = PrioritizedReplayBuffer(8, BOX, DISCRETE, seed=0)
+    other.load_state_dict(buf.state_dict())
+    np.testing.assert_array_equal(other.rewards, buf.rewards)
+    np.testing.assert_allclose(other.probabilities(), buf.probabilities())
+    assert other.pos == buf.pos and other.max_priority == buf.max_priority
+
+
+# ---- the sum tree against a brute-force cumulative sum ----------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(
+    capacity=st.integers(1, 70),
+    ops=st.lists(st.tuples(st.integers(0, 69), st.integers(0, 20)), min_size=1, max_size=80),
+    queries=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=20),
+)
+def test_sum_tree_matches_brute_force(capacity, ops, queries):
+    tree, ref = SumTree(capacity), np.zeros(capacity)
+    for i, p in ops:  # integer priorities keep float sums exact, so the comparison can be exact
+        tree.update([i % capacity], [float(p)])
+        ref[i % capacity] = p
+    assert tree.total == ref.sum()
+    np.testing.assert_array_equal(tree.leaves, ref)
+    if ref.sum() > 0:
+        u = np.array(queries) * ref.sum()
+        u = np.where(u == 0, 1e-9, u)  # u in (0, total]
+        expected = np.searchsorted(np.cumsum(ref), u, side="left")
+        np.testing.assert_array_equal(tree.find(u), expected)
+        assert np.all(ref[tree.find(u)] > 0)  # never a zero-priority leaf
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 15), st.integers(0, 9)), min_size=1, max_size=40))
+def test_sum_tree_batched_update_equals_sequential(ops):
+    a, b = SumTree(16), SumTree(16)
+    idx, pr = zip(*ops)
+    a.update(list(idx), [float(p) for p in pr])  # one vectorised call, duplicates: last write wins
+    for i, p in ops:
+        b.update([i], [float(p)])
+    np.testing.assert_array_equal(a.tree, b.tree)
+
+
+def test_prioritized_sampling_frequencies_match_probabilities():
+    buf = PrioritizedReplayBuffer(6, BOX, DISCRETE, alpha=1.0, seed=1)
+    fill(buf, 6)
+    buf.update_priorities(np.arange(6), np.array([1.0, 2.0, 3.0, 4.0, 0.0, 10.0]) - 1e-6)
+    counts = np.zeros(6)
+    for _ in range(4000):
+        counts += np.bincount(buf.sample(5).indices, minlength=6)
+    p = buf.probabilities()
+    np.testing.assert_allclose(counts / counts.sum(), p, atol=0.01)
+    assert counts[4] <= 0.001 * counts.sum()  # priority ~eps: (almost) never drawn
+
+
+def test_importance_weights_by_hand():
+    # priorities p^alpha = [1, 2, 3, 4] (alpha = 1), N = 4, beta = 0.5
+    buf = PrioritizedReplayBuffer(4, BOX, DISCRETE, alpha=1.0, eps=0.0, seed=0)
+    fill(buf, 4)
+    buf.update_priorities(np.arange(4), [1.0, 2.0, 3.0, 4.0])
+    b = buf.sample(4, beta=0.5)
+    # P = p / 10; w_i = (N P_i)^-beta / max_j w_j, max at the smallest P = 0.1:
+    # w = sqrt(0.4 / (4 P_i)) -> for P = [.1, .2, .3, .4]: [1, 0.70711, 0.57735, 0.5]
+    expected = {0: 1.0, 1: np.sqrt(0.5), 2: np.sqrt(1 / 3), 3: 0.5}
+    for i, w in zip(b.indices, b.weights):
+        assert w == pytest.approx(expected[int(i)], rel=1e-6)
+
+
+def test_new_transitions_get_max_priority_and_beta_anneals():
+    buf = PrioritizedReplayBuffer(10, BOX, DISCRETE, alpha=1.0, beta0=0.4, beta_steps=10, seed=0)
+    fill(buf, 3)
+    buf.update_priorities([0], [5.0])
+    fill(buf, 1)  # slot 3 gets the max priority seen so far
+    assert buf.tree.leaves[3] == pytest.approx(5.0)
+    assert buf.beta == pytest.approx(0.4)
+    for _ in range(5):
+        buf.sample(2)
+    assert buf.beta == pytest.approx(0.7)
+    for _ in range(20):
+        buf.sample(2)
+    assert buf.beta == 1.0

@@ -1,0 +1,66 @@
+"""The command line, profiles and the figure helper fail clearly and write what DESIGN.md says."""
+
+import json
+import subprocess
+import sys
+
+import matplotlib.pyplot as plt
+import pytest
+
+from seeklib import figures
+from seeklib.profiles import BUDGETS, PROFILES, budget, check_profile
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "seeklib.run", *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--env_name", "NoSuchEnv-v9"], "unknown environment 'NoSuchEnv-v9'"),
+        (["--env_name", "CartPole-v1", "--algo", "ppo"], "invalid choice: 'ppo'"),
+        (["--env_name", "CartPole-v1", "--algo", "dqn", "--set", "lrr=1"], "valid fields:"),
+        (["--env_name", "CartPole-v1", "--total_steps", "-5"], "--total_steps must be a positive"),
+    ],
+)
+def test_cli_bad_input_one_line_exit_2(args, message):
+    out = run_cli(*args)
+    assert out.returncode == 2
+    assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_cli_trains_and_resumes(tmp_path):
+    base = ["--env_name", "CartPole-v1", "--algo", "dqn", "--run_dir", str(tmp_path), "--eval_every", "300",
+            "--eval_episodes", "1", "--no_progress"]
+    assert run_cli(*base, "--total_steps", "600").returncode == 0
+    out = run_cli(*base, "--total_steps", "900", "--resume")
+    assert out.returncode == 0, out.stderr
+    assert "900 steps" in out.stdout
+    assert (tmp_path / "eval.csv").read_text().count("\n") == 4  # header + 300, 600, 900
+
+
+def test_profiles():
+    assert PROFILES == ("smoke", "tutorial", "report", "paper")
+    with pytest.raises(ValueError, match="valid profiles: smoke, tutorial, report, paper"):
+        check_profile("fast")
+    with pytest.raises(ValueError, match="valid notebooks"):
+        budget("99_nothing", "smoke")
+    for notebook, per_profile in BUDGETS.items():
+        assert set(per_profile) == set(PROFILES), notebook
+
+
+def test_savefig_writes_sidecar_outside_figures_unless_report(tmp_path, monkeypatch):
+    monkeypatch.setenv("SEEKLIB_ROOT", str(tmp_path))
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    png = figures.savefig(fig, "01_demo", notebook="01_experience_replay", profile="smoke", seeds=[0, 1],
+                          metrics={"final": 1.5}, started=0.0)
+    assert png == tmp_path / "build" / "figures" / "smoke" / "01_demo.png" and png.exists()
+    side = json.loads(png.with_suffix(".json").read_text())
+    assert set(side) == {"notebook", "profile", "git_commit", "seeds", "wall_time_s", "machine", "metrics"}
+    assert side["profile"] == "smoke" and side["seeds"] == [0, 1] and side["metrics"]["final"] == 1.5
+    res = figures.write_results("01_experience_replay", profile="report", seeds=[0], metrics={"x": 1})
+    assert res == tmp_path / "figures" / "01_experience_replay.json"
+    with pytest.raises(ValueError, match="valid profiles"):
+        figures.savefig(fig, "x", notebook="n", profile="fast")

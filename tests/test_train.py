@@ -1,0 +1,111 @@
+"""The shared loop: run-directory files, evaluation, resume after a kill, checkpoints as data only."""
+
+import csv
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import seeklib
+from seeklib.agents import make_agent
+from seeklib.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from seeklib.train import evaluate, train
+
+
+def make(train=True):
+    return gym.make("CartPole-v1")
+
+
+def agent(seed=0, **kw):
+    env = make()
+    cfg = dict(learning_starts=200, eps_decay_steps=2_000, buffer_size=5_000, target_period=100)
+    cfg.update(kw)
+    return make_agent("dqn", env.observation_space, env.action_space, device="cpu", seed=seed, **cfg)
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_run_directory_layout(tmp_path):
+    out = train(agent(), make, 1_500, tmp_path, eval_every=500, eval_episodes=2, log_every=250, progress=False)
+    assert {p.name for p in tmp_path.iterdir()} >= {"config.json", "progress.csv", "eval.csv", "checkpoint.pt"}
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    assert cfg["algo"] == "dqn" and cfg["agent"]["gamma"] == 0.99
+    ev = rows(tmp_path / "eval.csv")
+    assert [int(r["step"]) for r in ev] == [500, 1000, 1500]
+    assert set(ev[0]) >= {"step", "eval_return_mean", "eval_return_std"}
+    prog = rows(tmp_path / "progress.csv")
+    assert {"step", "episode_return", "episode_length", "loss/q"} <= set(prog[0])
+    assert out["step"] == 1_500
+    loaded = seeklib.load_agent(tmp_path, device="cpu")
+    obs, _ = make().reset(seed=0)
+    assert loaded.act(obs, explore=False) in (0, 1)
+
+
+def test_killed_run_resumes_with_same_steps_and_no_lost_rows(tmp_path):
+    kw = dict(eval_every=400, eval_episodes=1, log_every=200, checkpoint_every=400, progress=False)
+    train(agent(), make, 2_000, tmp_path, _stop_at=1_000, **kw)  # "killed" at 1,000; last checkpoint at 800
+    assert load_checkpoint(tmp_path)["train"]["step"] == 800
+    out = train(agent(), make, 2_000, tmp_path, resume=True, **kw)
+    assert out["step"] == 2_000
+    ev_steps = [int(r["step"]) for r in rows(tmp_path / "eval.csv")]
+    assert ev_steps == [400, 800, 1200, 1600, 2000]  # none lost, none doubled
+    loss_steps = [int(r["step"]) for r in rows(tmp_path / "progress.csv") if r.get("loss/q")]
+    assert loss_steps == sorted(set(loss_steps)) and loss_steps[-1] == 2_000
+    assert load_checkpoint(tmp_path)["state"]["steps"] == 2_000
+
+
+def test_corrupt_and_code_checkpoints_fail_clearly(tmp_path):
+    bad = tmp_path / "checkpoint.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable seeklib checkpoint"):
+        seeklib.load_agent(bad)
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("code ran",))
+
+    torch.save({"x": Evil()}, bad)  # a pickle that would run code: weights_only refuses it
+    with pytest.raises(CheckpointError):
+        load_checkpoint(bad)
+    with pytest.raises(CheckpointError, match="no checkpoint at"):
+        load_checkpoint(tmp_path / "missing")
+    save_checkpoint(bad, {"algo": "sac"})
+    with pytest.raises(CheckpointError, match="valid algos"):
+        seeklib.load_agent(bad)
+    assert not list(tmp_path.glob("*.tmp"))  # write-then-rename leaves no temporary behind
+
+
+@pytest.mark.slow
+def test_dqn_learns_cartpole_a_bit(tmp_path):
+    torch.manual_seed(0)
+    a = agent(seed=0, learning_starts=500, eps_decay_steps=4_000, target_period=200)
+    env = make()
+    before = evaluate(a, env, episodes=5)["eval_return_mean"]
+    train(a, make, 8_000, None, eval_every=0, progress=False)
+    after = evaluate(a, env, episodes=5)["eval_return_mean"]
+    assert after > max(2 * before, 60), (before, after)
+
+
+def test_evaluate_reports_success_rate():
+    class Succeeds(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, (1,), np.float32)
+        action_space = gym.spaces.Discrete(2)
+
+        def reset(self, seed=None, options=None):
+            super().reset(seed=seed)
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(1, np.float32), 1.0, True, False, {"is_success": action == 1}
+
+    class Always1:
+        def act(self, obs, explore=False):
+            return 1
+
+    out = evaluate(Always1(), Succeeds(), episodes=3)
+    assert out["success_rate"] == 1.0 and out["eval_return_mean"] == 1.0
