@@ -188,8 +188,9 @@ def evaluate_policy(
     """
     own = env is None
     if own:
-        import seeklib  # noqa: F401  (registers the env)
+        from seeklib.envs import register_envs
 
+        register_envs()
         env = gym.make("seeklib/SourceSeeking-v0", obs_mode="state", **(env_kwargs or {}))
     t0 = time.time()
     records = []

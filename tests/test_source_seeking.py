@@ -1,0 +1,385 @@
+"""Tests of ``seeklib/SourceSeeking-v0``: API, seeding, sensor, rewards, collisions, episode ends, baselines."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from seeklib.envs import register_envs
+from seeklib.envs import rewards as R
+from seeklib.envs.baselines import GradientSearcher, RandomPolicy, evaluate_policy
+from seeklib.envs.drone import track_velocity, turn_toward
+from seeklib.envs.source_seeking import SourceSeekingEnv
+
+ENV_ID = "seeklib/SourceSeeking-v0"
+register_envs()  # as ``import seeklib`` does (explicit: robust to how the package is installed)
+
+
+@pytest.fixture
+def env():
+    e = SourceSeekingEnv()
+    yield e
+    e.close()
+
+
+def fly_to(env, target, speed=1.0, max_steps=1000):
+    """Fly straight at ``target`` (x, y, z) with a test-only oracle controller; return the last step."""
+    for _ in range(max_steps):
+        pos = np.asarray(env._pos)
+        delta = np.asarray(target, dtype=np.float64) - pos
+        a = np.zeros(3)
+        a[:2] = delta[:2] / max(np.linalg.norm(delta[:2]), 1e-9) * speed
+        a[2] = np.clip(delta[2], -1, 1)
+        out = env.step(a.astype(np.float32))
+        if out[2] or out[3]:
+            return out
+    raise AssertionError("episode did not end")
+
+
+# ---- API ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("obs_mode", ["state", "image"])
+def test_check_env(obs_mode):
+    e = gym.make(ENV_ID, obs_mode=obs_mode, render_mode="rgb_array").unwrapped
+    check_env(e, skip_render_check=False)
+    e.close()
+
+
+def test_gym_make_and_spaces():
+    e = gym.make(ENV_ID, obs_mode="image", reward="eq17")
+    obs, info = e.reset(seed=0)
+    assert obs["image"].shape == (12, 64, 64) and obs["image"].dtype == np.uint8
+    assert obs["sensor"].shape == (4,) and obs["sensor"].dtype == np.float32
+    # the seed's nets: in_channels = 12, x_sensor of size in_channels // 3
+    assert obs["sensor"].shape[0] == obs["image"].shape[0] // 3
+    for key in ("distance", "distance_start", "d_max", "signal", "is_success", "collision", "reward_terms"):
+        assert key in info
+    e.close()
+    e = gym.make(ENV_ID, obs_mode="state")
+    obs, _ = e.reset(seed=0)
+    assert obs.shape == (39,) and obs.dtype == np.float32
+    assert e.action_space.shape == (3,)
+    e.close()
+
+
+def test_image_state_key():
+    e = SourceSeekingEnv(obs_mode="image", image_state=True, image_size=32)
+    obs, _ = e.reset(seed=1)
+    assert set(obs) == {"image", "sensor", "state"} and obs["image"].shape == (12, 32, 32)
+    assert e.observation_space.contains(obs)
+    e.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"reward": "eq7"}, "valid rewards: eq6, eq16, eq17, shaped"),
+        ({"obs_mode": "pixels"}, "valid obs modes: state, image"),
+        ({"render_mode": "human"}, "valid render modes"),
+        ({"render_view": "side"}, "valid views"),
+        ({"max_speed": -1.0}, "max_speed must be a positive number"),
+    ],
+)
+def test_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SourceSeekingEnv(**kwargs)
+
+
+def test_bad_action(env):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        env.step(np.zeros(2, dtype=np.float32))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 0, 0], dtype=np.float32))
+
+
+# ---- seeding --------------------------------------------------------------------------------------
+def test_same_seed_same_forest_and_trajectory():
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(40, 3)).astype(np.float32)
+    runs = []
+    for _ in range(2):
+        e = SourceSeekingEnv()
+        obs, _ = e.reset(seed=123)
+        traj = [obs]
+        for a in actions:
+            obs, r, te, tr, _ = e.step(a)
+            traj.append(obs)
+            if te or tr:
+                break
+        runs.append((e.forest, np.array(traj), e.trajectory))
+        e.close()
+    (f1, o1, t1), (f2, o2, t2) = runs
+    np.testing.assert_array_equal(f1.trunk_xy, f2.trunk_xy)
+    np.testing.assert_array_equal(f1.source, f2.source)
+    np.testing.assert_array_equal(f1.start, f2.start)
+    np.testing.assert_array_equal(o1, o2)
+    np.testing.assert_array_equal(t1, t2)
+
+
+def test_different_seeds_different_forests(env):
+    env.reset(seed=1)
+    a = env.forest
+    env.reset(seed=2)
+    b = env.forest
+    assert not np.allclose(a.source, b.source)
+    assert a.trunk_xy.shape == b.trunk_xy.shape and not np.allclose(a.trunk_xy, b.trunk_xy)
+
+
+def test_forest_layout(env):
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        f = env.forest
+        assert f.n_trees == 60
+        assert np.linalg.norm(f.source[:2] - f.start[:2]) >= 30.0
+        assert np.min(np.linalg.norm(f.trunk_xy - f.start[:2], axis=1)) >= 3.0
+        dist = np.linalg.norm(f.trunk_xy[:, None] - f.trunk_xy[None], axis=-1) + 1e9 * np.eye(f.n_trees)
+        assert dist.min() >= 3.0
+        assert info["distance"] <= info["d_max"]
+
+
+# ---- sensor ---------------------------------------------------------------------------------------
+def test_sensor_equation():
+    assert R.signal_strength(0.0) == pytest.approx(10.0)
+    assert R.signal_strength(100.0) == pytest.approx(1 / 1.1)
+    assert R.signal_strength(50.0) == pytest.approx(1 / 0.6)
+    np.testing.assert_allclose(R.signal_strength(np.array([0.0, 10.0])), [10.0, 1 / 0.2])
+    assert R.distance_from_signal(R.signal_strength(37.5)) == pytest.approx(37.5)
+
+
+def test_sensor_in_env():
+    e = SourceSeekingEnv(obs_mode="image", image_size=16)
+    obs, info = e.reset(seed=4)
+    dists = [info["distance"]]
+    for _ in range(6):
+        obs, _, _, _, info = e.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
+        dists.append(info["distance"])
+        assert info["signal"] == pytest.approx(1.0 / (0.01 * info["distance"] + 0.1))
+        assert info["signal_measured"] == pytest.approx(info["signal"])
+    np.testing.assert_allclose(obs["sensor"], [1 / (0.01 * d + 0.1) for d in dists[-4:]], rtol=1e-6)
+    e.close()
+
+
+def test_state_observation_layout(env):
+    obs, info = env.reset(seed=5)
+    sl = env.obs_slices
+    logs = [math.log(info["signal"])]
+    for _ in range(5):
+        a = np.array([0.5, -0.3, 0.0], dtype=np.float32)
+        prev = info["position"]
+        obs, _, _, _, info = env.step(a)
+        logs.append(math.log(info["signal"]))
+    assert obs[sl["log_signal"]][0] == pytest.approx(logs[-1], rel=1e-6)
+    np.testing.assert_allclose(obs[sl["dlog_signal_x100"]], 100 * np.diff(logs[-5:]), rtol=1e-4, atol=1e-5)
+    v_last = obs[sl["velocity_history"]][-3:] * np.array([4.0, 4.0, 1.0])
+    np.testing.assert_allclose(v_last, (info["position"] - prev) / 0.25, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(obs[sl["last_action"]], [0.5, -0.3, 0.0], atol=1e-7)
+    assert obs[sl["altitude"]][0] == pytest.approx(info["position"][2] / 5.0, rel=1e-6)
+    np.testing.assert_allclose(obs[sl["heading"]], [math.cos(info["yaw"]), math.sin(info["yaw"])], atol=1e-6)
+    assert np.all((obs[sl["ranges"]] >= 0) & (obs[sl["ranges"]] <= 1))
+
+
+def test_signal_noise():
+    e = SourceSeekingEnv(signal_noise=0.05)
+    _, info = e.reset(seed=0)
+    errs = []
+    for _ in range(30):
+        _, _, _, _, info = e.step(np.zeros(3, dtype=np.float32))
+        errs.append(info["signal_measured"] / info["signal"] - 1)
+    assert 0.02 < np.std(errs) < 0.1
+    e.close()
+
+
+# ---- rewards: hand-computed values ------------------------------------------------------------------
+def test_cosine_similarity():
+    assert R.cosine_similarity([1, 0, 0], [1, 1, 0]) == pytest.approx(1 / math.sqrt(2))
+    assert R.cosine_similarity([1, 0, 0], [-2, 0, 0]) == pytest.approx(-1.0)
+    assert R.cosine_similarity([1, 0, 0], [0, 0, 0]) == 0.0
+
+
+def test_reward_equations_hand_computed():
+    d, d_start, d_max = 30.0, 20.0, 120.0
+    P, v = [1.0, 0.0, 0.0], [2.0, 2.0, 0.0]
+    assert R.reward_eq6(d, d_max) == pytest.approx(-0.25)
+    assert R.reward_explore(d_start, d_max) == pytest.approx(1 / 6)
+    assert R.reward_directional(P, v) == pytest.approx(0.7071067812)
+    assert R.reward_magnitude(v, d, d_max) == pytest.approx(-2.8284271247 * 120 / 130)
+    # eq. 16: -(0.25)^0.4 + 0.07/6 + 0.1 * 0.70711 * 0.25 = -0.574349177 + 0.011666667 + 0.017677670
+    assert R.reward_eq16(d, d_start, d_max, P, v) == pytest.approx(-0.545004840, abs=1e-8)
+    # eq. 17: -0.25 + 0.5 * 0.70711 - 1e-4 * 2.828427 * 120 / 130 = -0.25 + 0.353553391 - 0.000261086
+    assert R.reward_eq17(d, d_max, P, v) == pytest.approx(0.103292305, abs=1e-8)
+
+
+def test_shaped_reward_hand_computed():
+    sh = R.ShapedReward(gamma=0.99)
+    # Phi = -10 d / d_max: Phi(31) = -2.583333, Phi(30) = -2.5; F = 0.99 * -2.5 + 2.583333 = 0.108333
+    r, terms = sh(31.0, 30.0, 120.0, success=False, crashed=False, terminated=False)
+    assert terms["shaping"] == pytest.approx(0.1083333333)
+    assert r == pytest.approx(0.0983333333)
+    # success is terminal: Phi(s') = 0, F = 0 - Phi(3.5) = 0.2916667; + 10 bonus - 0.01 time
+    r, _ = sh(3.5, 2.9, 120.0, success=True, crashed=False, terminated=True)
+    assert r == pytest.approx(10.2816666667)
+    r, _ = sh(50.0, 49.0, 120.0, success=False, crashed=True, terminated=True)
+    assert r == pytest.approx(-10.01 + 500 / 120)
+
+
+def test_shaping_telescopes():
+    """Over a terminated episode the discounted shaping sums to -Phi(s_0), whatever the path."""
+    sh = R.ShapedReward(gamma=0.9)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        ds = rng.uniform(5, 100, size=rng.integers(2, 20))
+        total = 0.0
+        for t in range(len(ds) - 1):
+            terminal = t == len(ds) - 2
+            _, terms = sh(ds[t], ds[t + 1], 120.0, False, False, terminal)
+            total += 0.9**t * terms["shaping"]
+        assert total == pytest.approx(-sh.potential(ds[0], 120.0))
+
+
+@pytest.mark.parametrize("reward", ["eq6", "eq16", "eq17", "shaped"])
+def test_env_reward_matches_equations(reward):
+    e = SourceSeekingEnv(reward=reward)
+    _, info = e.reset(seed=7)
+    start = info["position"].copy()
+    source = e.forest.source
+    for a in np.random.default_rng(1).uniform(-1, 1, size=(10, 3)).astype(np.float32):
+        d_prev = info["distance"]
+        _, r, te, tr, info = e.step(a)
+        d, d_max, pos = info["distance"], info["d_max"], info["position"]
+        v = a * np.array([4.0, 4.0, 1.0])
+        P = source - pos
+        assert d == pytest.approx(np.linalg.norm(P))
+        assert info["distance_start"] == pytest.approx(np.linalg.norm(pos - start))
+        expected = {
+            "eq6": R.reward_eq6(d, d_max),
+            "eq16": R.reward_eq16(d, info["distance_start"], d_max, P, v),
+            "eq17": R.reward_eq17(d, d_max, P, v),
+            "shaped": R.ShapedReward()(d_prev, d, d_max, info["is_success"], info["collision"], te)[0],
+        }[reward]
+        assert r == pytest.approx(expected, rel=1e-9, abs=1e-12)
+        assert info["reward_terms"][reward] == pytest.approx(r)
+        if te or tr:
+            break
+    e.close()
+
+
+# ---- dynamics -------------------------------------------------------------------------------------
+def test_velocity_lag_exact():
+    pos, vel, cmd = [0.0, 0.0, 2.0], [0.0, 0.0, 0.0], [4.0, 0.0, 0.0]
+    p1, v1 = track_velocity(pos, vel, cmd, 0.25, 0.4)
+    assert v1[0] == pytest.approx(4.0 * (1 - math.exp(-0.25 / 0.4)))
+    assert p1[0] == pytest.approx(4.0 * 0.25 - 4.0 * 0.4 * (1 - math.exp(-0.25 / 0.4)))
+    # two half steps equal one full step (closed form)
+    p2, v2 = track_velocity(*track_velocity(pos, vel, cmd, 0.125, 0.4), cmd, 0.125, 0.4)
+    np.testing.assert_allclose(p2, p1)
+    np.testing.assert_allclose(v2, v1)
+
+
+def test_yaw_follows_travel_with_rate_limit():
+    assert turn_toward(0.0, [0.0, 3.0, 0.0], 0.25, math.pi) == pytest.approx(math.pi / 4)
+    assert turn_toward(0.0, [0.0, 3.0, 0.0], 1.0, math.pi) == pytest.approx(math.pi / 2)
+    assert turn_toward(1.0, [0.01, 0.0, 0.0], 0.25, math.pi) == 1.0  # hovering keeps the heading
+
+
+# ---- episode ends ---------------------------------------------------------------------------------
+def test_collision_with_trunk(env):
+    env.reset(seed=3)
+    f = env.forest
+    k = int(np.argmin(np.linalg.norm(f.trunk_xy - f.start[:2], axis=1)))
+    obs, r, te, tr, info = fly_to(env, [*f.trunk_xy[k], 2.0])
+    assert te and not tr and info["collision"] and not info["is_success"]
+    gap = np.linalg.norm(info["position"][:2] - f.trunk_xy[k]) - f.trunk_radius[k]
+    assert gap < 0.3  # the drone's sphere touches the trunk
+    assert r == pytest.approx(info["reward_terms"]["shaped"]) and info["reward_terms"]["task"] < -9
+
+
+def test_collision_with_ground(env):
+    env.reset(seed=0)
+    for _ in range(50):
+        _, _, te, tr, info = env.step(np.array([0.0, 0.0, -1.0], dtype=np.float32))
+        if te:
+            break
+    assert te and info["collision"] and info["position"][2] < 0.3 + 0.1
+
+
+def test_leaving_area_terminates(env):
+    env.reset(seed=0)
+    for _ in range(50):
+        _, _, te, _, info = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
+        if te:
+            break
+    assert te and info["out_of_area"] and not info["collision"] and info["position"][2] > 5.0
+
+
+def test_success_on_reaching_source():
+    e = SourceSeekingEnv(tree_density=0.0)
+    e.reset(seed=11)
+    _, r, te, tr, info = fly_to(e, e.forest.source + np.array([0, 0, 1.8]), speed=0.5)
+    assert te and not tr and info["is_success"] and info["distance"] <= 3.0
+    assert r > 10.0  # success bonus + shaping
+    e.close()
+
+
+def test_truncation_after_n_steps(env):
+    _, info = env.reset(seed=2)
+    n = math.ceil(4.0 * info["distance"] / (4.0 * 0.25))
+    assert info["max_steps"] == n
+    for t in range(1, n + 1):
+        _, _, te, tr, info = env.step(np.zeros(3, dtype=np.float32))  # hover
+        assert not te
+        assert tr == (t == n)
+    assert info["step"] == n
+
+
+# ---- rendering ------------------------------------------------------------------------------------
+def test_render_views():
+    e = SourceSeekingEnv(render_mode="rgb_array")
+    e.reset(seed=0)
+    e.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
+    img = e.render()
+    assert img.shape == (320, 320, 3) and img.dtype == np.uint8 and img.std() > 5
+    e.close()
+    e = SourceSeekingEnv(render_mode="rgb_array", render_view="chase")
+    e.reset(seed=0)
+    img = e.render()
+    assert img.shape == (256, 256, 3) and img.std() > 5
+    e.close()
+
+
+def test_camera_frames_change_with_motion():
+    e = SourceSeekingEnv(obs_mode="image")
+    obs, _ = e.reset(seed=0)
+    assert np.array_equal(obs["image"][:3], obs["image"][9:])  # the stack starts with copies
+    for _ in range(3):
+        obs, *_ = e.step(np.array([0.7, 0.7, 0.0], dtype=np.float32))
+    assert not np.array_equal(obs["image"][:3], obs["image"][9:])
+    assert obs["image"].std() > 5
+    e.close()
+
+
+# ---- baselines ------------------------------------------------------------------------------------
+def test_gradient_estimate_recovers_linear_field(env):
+    pol = GradientSearcher.for_env(env)
+    obs = np.zeros(env.state_dim, dtype=np.float32)
+    sl = env.obs_slices
+    g = np.array([0.012, -0.02])
+    moves = np.array([[1.0, 0.2], [0.3, 0.9], [-0.5, 0.6], [0.8, -0.4]])  # m per step
+    obs[sl["velocity_history"]] = np.column_stack([moves / (4.0 * 0.25), np.zeros(4)]).ravel()
+    obs[sl["dlog_signal_x100"]] = 100 * moves @ g
+    np.testing.assert_allclose(pol.gradient(obs), g, rtol=1e-2)
+
+
+def test_baselines_on_a_few_forests():
+    searcher = evaluate_policy(GradientSearcher.for_env(SourceSeekingEnv()), episodes=6, seed=500, progress=False)
+    rand = evaluate_policy(RandomPolicy(seed=0), episodes=6, seed=500, progress=False)
+    assert searcher.success_rate >= 4 / 6
+    assert rand.success_rate <= 1 / 6
+    assert len(searcher.episodes) == 6 and {"success", "steps", "final_distance"} <= set(searcher.episodes[0])
+
+
+def test_searcher_needs_state_obs():
+    with pytest.raises(ValueError, match="obs_mode='state'"):
+        GradientSearcher.for_env(SourceSeekingEnv(obs_mode="image", image_size=16))
