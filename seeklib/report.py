@@ -41,7 +41,8 @@ SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "ma
 # --------------------------------------------------------------------------------------------------
 # The one list of what the report reads. Lesson stem -> {metric name: how to print it}.
 # Formats: "pct" (a rate in [0, 1] printed as a percentage), "return" (an episode return), "int" (a count),
-# "seeds" (a list of seeds or their number), "num" (any other number).
+# "seeds" (a list of seeds or their number), "num" (any other number), "table" (rows of dicts or a dict of
+# dicts, printed as a Markdown table where the template places it).
 # --------------------------------------------------------------------------------------------------
 REQUIRED_METRICS: dict[str, dict[str, str]] = {
     "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct"},
@@ -50,7 +51,10 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
     "02_target_networks": {},
     "03_ddpg_source_seeking": {"final_return": "return", "success_rate": "pct"},
     "04_reward_shaping": {"success_rate_state": "pct", "success_rate_image": "pct",
-                          "baseline_success_rate": "pct"},
+                          "baseline_success_rate": "pct",
+                          # the tables that answer the seed's section 4.2, placed in the report's section 4
+                          "visits": "table", "lr_grid": "table", "optimizers": "table", "rewards": "table",
+                          "cosine_farming": "table", "ou_forms": "table", "ablation": "table"},
     "05_d3qn_atari": {"pong_eval_return": "return", "breakout_eval_return": "return", "frames": "int"},
     "06_td3_mujoco": {"hopper_eval_return": "return", "humanoid_eval_return": "return", "steps": "int",
                       "seeds": "seeds"},
@@ -142,6 +146,18 @@ def read_json(path: Path) -> dict[str, Any] | None:
     return data
 
 
+def gif_sidecar(source: Path, filename: str) -> dict | None:
+    """The sidecar of the lesson's figures whose metrics name the GIF ``filename`` (a GIF has no own sidecar)."""
+    for path in sorted(Path(source).glob(f"{filename.split('_', 1)[0]}_*.json")):
+        try:
+            meta = read_json(path) or {}
+        except ValueError:
+            continue
+        if filename in (str(v) for v in (meta.get("metrics") or {}).values()):
+            return meta
+    return None
+
+
 def is_number(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -172,6 +188,8 @@ def format_value(v: Any, kind: str = "num") -> str | None:
     """
     if v is None:
         return None
+    if kind == "table":
+        return table_markdown(v)
     if kind == "seeds":
         if isinstance(v, list) and v:
             return f"{len(v)} seeds ({', '.join(str(s) for s in v)})"
@@ -214,6 +232,7 @@ class Render:
     markdown: str = ""
     figures_used: list[str] = field(default_factory=list)  # figure names, in order of appearance
     missing_figures: list[str] = field(default_factory=list)
+    animations_used: list[str] = field(default_factory=list)  # GIF file names (``03_episode.gif``)
     missing_metrics: list[tuple[str, str]] = field(default_factory=list)
 
 
@@ -268,6 +287,14 @@ class ReportContext:
         caption = caption or meta.get("caption") or meta.get("title") or name.split("_", 1)[-1].replace("_", " ")
         return f"![{caption}]({self.image_base}{name}.png)\n\n*{caption}* ({_provenance(meta)})"
 
+    def animation(self, filename: str) -> str:
+        """A GIF of the lesson; its provenance is the sidecar whose metrics name it (``"gif": "03_x.gif"``)."""
+        if filename not in self.render.animations_used:
+            self.render.animations_used.append(filename)
+        meta = gif_sidecar(self.source, filename) or {}
+        caption = "Animation: " + Path(filename).stem.split("_", 1)[-1].replace("_", " ")
+        return f"![{caption}]({self.image_base}{filename})\n\n*{caption}* ({_provenance(meta)})"
+
     def gallery(self, lesson: str) -> str:
         """The lesson's ``REQUIRED_FIGURES``, then every other figure of it not shown yet, in name order."""
         stem = lesson_of(lesson)
@@ -277,33 +304,36 @@ class ReportContext:
         )
         shown = [self.figure(n, c) for n, c in REQUIRED_FIGURES.get(stem, {}).items()]
         shown += [self.figure(n) for n in names if n not in self.render.figures_used]
+        shown += [self.animation(p.name) for p in sorted(self.source.glob(f"{prefix}*.gif"))]
         if not shown and not any(n.startswith(prefix) for n in self.render.figures_used):
             return f"> *No figures of `{stem}` yet.*"
         return "\n\n".join(shown)
 
     def results_table(self, lesson: str) -> str:
-        """All headline metrics of a lesson: the required ones first, then any others its file holds."""
+        """All headline metrics of a lesson: the required ones first, then any others its file holds.
+
+        Required metrics of kind ``"table"`` are left to the template, which places them where they belong;
+        any other table-like metric follows the scalar ones as a table of its own.
+        """
         stem = lesson_of(lesson)
         res = self.results(stem)
         metrics = (res or {}).get("metrics") or {}
-        rows = [f"| {name} | {self.metric(stem, name)} |" for name in REQUIRED_METRICS[stem]]
+        required = REQUIRED_METRICS[stem]
+        rows = [f"| {name} | {self.metric(stem, name)} |" for name, kind in required.items() if kind != "table"]
         nested = []
         for name, v in metrics.items():
-            if name in REQUIRED_METRICS[stem]:
+            if name in required:
                 continue
-            if isinstance(v, dict) and scalar_of(v) is None:
-                nested.append((name, v))
-                continue
-            text = format_value(v)
-            if text is not None:
-                rows.append(f"| {name} | {text} |")
+            if is_table(v):
+                nested.append((name, table_markdown(v)))
+            elif _cell(name, v) != "—":
+                rows.append(f"| {name} | {_cell(name, v)} |")
         if not rows and not nested:
             return f"> *`figures/{stem}.json`: not yet measured.*" if res is None else "> *No metrics.*"
         out = []
         if rows:
             out.append("| metric | value |\n| --- | --- |\n" + "\n".join(rows))
-        for name, table in nested:
-            out.append(f"**{name}**\n\n" + _dict_table(table))
+        out += [f"**{name}**\n\n{table}" for name, table in nested]
         if res is not None:
             out.append(f"*From `figures/{stem}.json` ({_provenance(res)}).*")
         return "\n\n".join(out)
@@ -382,19 +412,40 @@ class ReportContext:
         return f"{a['value']} at {a['budget']} ({a['source']})"
 
 
-def _dict_table(table: dict) -> str:
-    """A nested results dict as a table: ``{row: number}`` or ``{row: {column: number}}``."""
-    if all(isinstance(v, dict) for v in table.values()):
-        cols: list[str] = []
-        for v in table.values():
-            cols += [c for c in v if c not in cols]
-        lines = ["| | " + " | ".join(cols) + " |", "| --- |" + " --- |" * len(cols)]
-        for row, v in table.items():
-            cells = [format_value(v.get(c)) or "—" for c in cols]
-            lines.append(f"| {row} | " + " | ".join(cells) + " |")
-        return "\n".join(lines)
-    lines = ["| | value |", "| --- | --- |"]
-    lines += [f"| {k} | {format_value(v) or '—'} |" for k, v in table.items()]
+def _cell(column: str, v: Any) -> str:
+    """One table cell: rates in a ``*success*`` column as percentages, booleans as yes/no, ``—`` for none."""
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    kind = "pct" if "success" in str(column) and is_number(v) and 0 <= v <= 1 else "num"
+    text = format_value(v, kind)
+    return "—" if text is None else text.replace("|", "\\|")
+
+
+def is_table(v: Any) -> bool:
+    """A list of row dicts, or a dict whose values are not all numbers (it prints as a table)."""
+    if isinstance(v, list):
+        return bool(v) and all(isinstance(r, dict) for r in v)
+    return isinstance(v, dict) and bool(v) and scalar_of(v) is None
+
+
+def table_markdown(v: Any) -> str | None:
+    """A results table as Markdown: ``[{column: value}, ...]``, ``{row: value}`` or ``{row: {column: value}}``."""
+    if not is_table(v):
+        return None
+    if isinstance(v, list):
+        rows, first = [(None, r) for r in v], None
+    elif all(isinstance(x, dict) for x in v.values()):
+        rows, first = list(v.items()), ""
+    else:
+        return "\n".join(["| | value |", "| --- | --- |"] + [f"| {k} | {_cell(k, x)} |" for k, x in v.items()])
+    cols: list[str] = []
+    for _, r in rows:
+        cols += [c for c in r if c not in cols]
+    head = ([first] if first is not None else []) + cols
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for key, r in rows:
+        cells = ([str(key)] if first is not None else []) + [_cell(c, r.get(c)) for c in cols]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -478,10 +529,9 @@ def build(profile: str = "report", out_dir: Path | None = None, root: Path | Non
     out.mkdir(parents=True, exist_ok=True)
     result = render(source, "figures", root=root)
     (out / "figures").mkdir(exist_ok=True)
-    for name in result.figures_used:
-        png = source / f"{name}.png"
-        if png.exists():
-            shutil.copy2(png, out / "figures" / png.name)
+    for filename in [f"{name}.png" for name in result.figures_used] + result.animations_used:
+        if (source / filename).exists():
+            shutil.copy2(source / filename, out / "figures" / filename)
     banner = "" if profile == "report" else (
         f"> **Built from the `{profile}` profile** (`build/figures/{profile}/`): these numbers prove the "
         "pipeline runs, they are not the report's results.\n\n"
@@ -578,6 +628,15 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
             problems.append(f"figure {name}: figures/{name}.png is missing")
             continue
         problems += _sidecar_problems(fig_dir / f"{name}.json", f"figure {name}")
+
+    for gif in result.animations_used:
+        if lesson_of(gif) not in checked:
+            continue
+        meta = gif_sidecar(fig_dir, gif)
+        if meta is None:
+            problems.append(f"animation {gif}: no sidecar of its lesson names it in its metrics")
+        elif meta.get("profile") != "report":
+            problems.append(f"animation {gif}: made in profile {meta.get('profile')!r}, not 'report'")
 
     # every committed figure, used or not, must have a report-profile sidecar
     for png in sorted(fig_dir.glob("*.png")):

@@ -16,7 +16,14 @@ PNG = bytes.fromhex(  # a valid 1x1 PNG
     "1f15c4890000000d49444154789c6360000002000100e221bc330000000049454e44ae426082"
 )
 
-VALUES = {"pct": 0.95, "return": 123.4, "int": 500_000, "seeds": [0, 1, 2], "num": 1.5}
+VALUES = {
+    "pct": 0.95,
+    "return": 123.4,
+    "int": 500_000,
+    "seeds": [0, 1, 2],
+    "num": 1.5,
+    "table": [{"variant": "all fixes", "success_rate": 0.93}, {"variant": "eq. 6", "success_rate": 0.1}],
+}
 
 
 def sidecar(notebook: str, metrics: dict, profile: str = "report") -> dict:
@@ -29,10 +36,14 @@ def write_lesson(fig: Path, stem: str, profile: str = "report", drop: str | None
     """A complete results file and one figure with its sidecar for lesson ``stem``."""
     metrics = {name: VALUES[kind] for name, kind in report.REQUIRED_METRICS[stem].items() if name != drop}
     metrics.setdefault("extra_metric", 0.25)
+    metrics.setdefault("extra_table", {"sgd": {"success_rate": 0.5}})
     (fig / f"{stem}.json").write_text(json.dumps(sidecar(stem, metrics, profile)))
     for name in [f"{stem[:2]}_curve", *report.REQUIRED_FIGURES.get(stem, {})]:
         (fig / f"{name}.png").write_bytes(PNG)
         (fig / f"{name}.json").write_text(json.dumps(sidecar(stem, {}, profile)))
+    (fig / f"{stem[:2]}_episode.gif").write_bytes(b"GIF89a")  # named by the sidecar of its frames figure
+    (fig / f"{stem[:2]}_frames.png").write_bytes(PNG)
+    (fig / f"{stem[:2]}_frames.json").write_text(json.dumps(sidecar(stem, {"gif": f"{stem[:2]}_episode.gif"}, profile)))
 
 
 @pytest.fixture
@@ -65,12 +76,27 @@ def test_format_value():
     assert report.format_value(True) is None
 
 
+def test_tables():
+    rows = [{"variant": "a", "success_rate": 0.5, "ok": True}, {"variant": "b|c", "q": -2.0}]
+    assert report.table_markdown(rows).splitlines() == [
+        "| variant | success_rate | ok | q |", "| --- | --- | --- | --- |",
+        "| a | 50 % | yes | — |", "| b\\|c | — | — | -2 |",
+    ]  # fmt: skip
+    nested = {"eq17": {"steps": 40, "mean_speed": 1.25}, "shaped": {"steps": 30}}
+    assert report.table_markdown(nested).splitlines()[2] == "| eq17 | 40 | 1.25 |"
+    assert report.table_markdown({"sgd": 0.1, "adam": 0.9}).splitlines()[-1] == "| adam | 0.9 |"
+    assert report.table_markdown([1, 2]) is None and report.format_value([], "table") is None
+
+
 def test_complete_results_fill_every_number_and_pass_full_check(project):
     full(project)
     text = (project / "report" / "README.md").read_text()
     assert report.MISSING not in text
     assert "![curve](../figures/06_curve.png)" in text
+    assert "![Animation: episode](../figures/06_episode.gif)" in text
     assert "| extra_metric | 0.25 |" in text  # metrics beyond the required ones are shown too
+    assert "**extra_table**\n\n|  | success_rate |\n| --- | --- |\n| sgd | 50 % |" in text
+    assert "| all fixes | 93 % |" in text  # a required table, placed by the template
     assert "≥ 90 %: met" in text and "3,564" in text
     problems, _ = report.check(project)
     assert problems == []
@@ -100,7 +126,7 @@ def test_available_mode_checks_only_committed_lessons(project):
 
 
 @pytest.mark.parametrize("defect", ["no_sidecar", "tutorial_figure", "tutorial_results", "stale_readme",
-                                    "bad_json", "orphan_png", "required_figure_missing"])  # fmt: skip
+                                    "bad_json", "orphan_png", "required_figure_missing", "gif_unnamed"])  # fmt: skip
 def test_provenance_defects_fail(project, defect):
     fig = full(project)
     if defect == "no_sidecar":
@@ -115,6 +141,8 @@ def test_provenance_defects_fail(project, defect):
         (fig / "03_curve.json").write_text("{not json")
     elif defect == "orphan_png":
         (fig / "99_stray.png").write_bytes(PNG)
+    elif defect == "gif_unnamed":
+        (fig / "03_frames.json").write_text(json.dumps(sidecar("03_ddpg_source_seeking", {})))
     elif defect == "required_figure_missing":
         (fig / "03_fig3_policy_loss.png").unlink()
     if defect != "stale_readme":
@@ -145,7 +173,7 @@ def test_build_writes_markdown_html_and_copies_figures(project):
     assert paths == [out / "report.md", out / "index.html"]
     md = (out / "report.md").read_text()
     assert "Built from the `smoke` profile" in md and "![curve](figures/01_curve.png)" in md
-    assert (out / "figures" / "01_curve.png").exists()
+    assert (out / "figures" / "01_curve.png").exists() and (out / "figures" / "01_episode.gif").exists()
     html = (out / "index.html").read_text()
     assert "<table>" in html and '<img src="figures/01_curve.png"' in html
     readme_before = (project / "report" / "README.md").read_text()
