@@ -49,6 +49,10 @@ DEFAULT_TIMEOUT_S: dict[str, float | None] = {
 }
 
 
+# While a notebook runs, a line every HEARTBEAT_S seconds says it is alive and what it last printed.
+HEARTBEAT_S = 300.0
+
+
 @dataclass
 class NotebookResult:
     """The outcome of one notebook run.
@@ -142,8 +146,18 @@ def run_notebook(
     out_dir: Path,
     timeout: float | None = None,
     kernel: str = "python3",
+    heartbeat: float | None = None,
+    echo=print,
 ) -> NotebookResult:
-    """Execute one notebook with papermill in ``profile``; never raises for a failing notebook."""
+    """Execute one notebook with papermill in ``profile``; never raises for a failing notebook.
+
+    Every ``heartbeat`` seconds (``None``: never) a line says how long it has run and what it last logged.
+    """
+
+    def heartbeat_echo(t0: float, log_path: Path) -> None:
+        last = _last_log_line(log_path) or ""
+        echo(f"    ... {notebook.stem} still running ({_fmt_time(time.monotonic() - t0)}): {last[:100]}", flush=True)
+
     out_dir.mkdir(parents=True, exist_ok=True)
     output = out_dir / notebook.name
     log = out_dir / f"{notebook.stem}.log"
@@ -163,12 +177,12 @@ def run_notebook(
         log_file.flush()
         proc = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=env, start_new_session=True)
         try:
-            rc = proc.wait(timeout=timeout)
-            if rc != 0:
+            rc = _wait(proc, started, timeout, heartbeat, lambda: heartbeat_echo(started, log))
+            if rc is None:
+                status = "timeout"
+                _kill_group(proc)
+            elif rc != 0:
                 status = "failed"
-        except subprocess.TimeoutExpired:
-            status = "timeout"
-            _kill_group(proc)
         except KeyboardInterrupt:
             _kill_group(proc)
             raise
@@ -185,6 +199,20 @@ def run_notebook(
     return result
 
 
+def _wait(proc: subprocess.Popen, started: float, timeout: float | None, heartbeat: float | None, beat) -> int | None:
+    """Wait for ``proc``; call ``beat()`` every ``heartbeat`` s; return its exit status, ``None`` on timeout."""
+    while True:
+        left = None if timeout is None else timeout - (time.monotonic() - started)
+        if left is not None and left <= 0:
+            return None
+        step = min(x for x in (left, heartbeat) if x is not None) if (left or heartbeat) else None
+        try:
+            return proc.wait(timeout=step)
+        except subprocess.TimeoutExpired:
+            if heartbeat is not None and (left is None or left > heartbeat):
+                beat()
+
+
 def _kill_group(proc: subprocess.Popen) -> None:
     """Kill papermill and the kernel it started (they share the new session's process group)."""
     try:
@@ -199,7 +227,10 @@ def _kill_group(proc: subprocess.Popen) -> None:
 
 
 def _last_log_line(log: Path) -> str | None:
-    lines = [line.strip() for line in log.read_text(errors="replace").splitlines() if line.strip()]
+    """The last non-blank line of a log (the last segment of a progress bar redrawn with carriage returns)."""
+    text = log.read_text(errors="replace") if log.exists() else ""
+    lines = [line.split("\r")[-1].strip() for line in text.splitlines()]
+    lines = [line for line in lines if line]
     return lines[-1][:200] if lines else None
 
 
@@ -238,6 +269,7 @@ def run_course(
     build_dir: Path = BUILD_DIR,
     build_report: bool = True,
     echo=print,
+    heartbeat: float | None = HEARTBEAT_S,
 ) -> list[NotebookResult]:
     """Run the chosen notebooks in ``profile`` one after another; return one result per notebook.
 
@@ -261,7 +293,13 @@ def run_course(
     for i, notebook in enumerate(notebooks, 1):
         prefix = f"[{i}/{len(notebooks)}] {notebook.stem.ljust(width)}"
         echo(f"{prefix}  running ... (log: {out_dir / (notebook.stem + '.log')})", flush=True)
-        result = run_notebook(notebook, profile, out_dir, timeout)
+        try:
+            result = run_notebook(notebook, profile, out_dir, timeout, heartbeat=heartbeat, echo=echo)
+        except KeyboardInterrupt:
+            echo(f"{prefix}  INTERRUPTED")
+            results.append(NotebookResult(notebook.stem, "interrupted", 0.0, out_dir, out_dir, error="Ctrl-C"))
+            echo("\n" + summary_table(results))
+            raise
         line = f"{prefix}  {result.status if result.ok else result.status.upper()}  {_fmt_time(result.seconds)}"
         if not result.ok:
             line += "  " + "; ".join(x for x in (result.where(), result.error) if x)
@@ -320,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return 130
     return 0 if all(r.ok for r in results) else 1
 
 

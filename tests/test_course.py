@@ -94,8 +94,11 @@ def test_summary_table_lists_every_result(tmp_path):
 
 def test_timeout_kills_the_notebook(tmp_path):
     nb = notebook(tmp_path / "00_slow.ipynb", "import time", "time.sleep(120)")
-    result = course.run_notebook(nb, "smoke", tmp_path / "out", timeout=5)
+    lines: list[str] = []
+    echo = lambda *a, **k: lines.append(" ".join(map(str, a)))  # noqa: E731
+    result = course.run_notebook(nb, "smoke", tmp_path / "out", timeout=5, heartbeat=2, echo=echo)
     assert result.status == "timeout" and result.seconds < 60
+    assert lines and all("00_slow still running" in line for line in lines)  # the heartbeat
     assert result.error.startswith("time limit of 5 s reached")
 
 
