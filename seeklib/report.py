@@ -470,8 +470,14 @@ def _provenance(meta: dict) -> str:
     return f"profile `{meta.get('profile', '?')}`, commit `{commit}`"
 
 
-def render(source: Path, image_base: str, template: Path | None = None, root: Path | None = None) -> Render:
-    """Render the report template against the results files and figures in ``source``."""
+def render(
+    source: Path, image_base: str, template: Path | None = None, root: Path | None = None, repo_base: str = "../"
+) -> Render:
+    """Render the report template against the results files and figures in ``source``.
+
+    ``image_base`` prefixes figure links; ``repo_base`` (the template's ``repo``) leads from the output to the
+    repository root, for links to the notebooks.
+    """
     import jinja2
 
     root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
@@ -487,7 +493,7 @@ def render(source: Path, image_base: str, template: Path | None = None, root: Pa
     ctx = ReportContext(source, image_base)
     names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "provenance_table",
                                           "comparison_table", "target", "anchor")}  # fmt: skip
-    text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES)
+    text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES, repo=repo_base)
     ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
     return ctx.render
 
@@ -527,7 +533,7 @@ def build(profile: str = "report", out_dir: Path | None = None, root: Path | Non
     source = figures_dir(profile, root)
     out = Path(out_dir or root / "build" / "report")
     out.mkdir(parents=True, exist_ok=True)
-    result = render(source, "figures", root=root)
+    result = render(source, "figures", root=root, repo_base=os.path.relpath(root, out) + "/")
     (out / "figures").mkdir(exist_ok=True)
     for filename in [f"{name}.png" for name in result.figures_used] + result.animations_used:
         if (source / filename).exists():
