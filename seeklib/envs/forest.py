@@ -158,7 +158,8 @@ class ForestScene:
     """The static pybullet bodies of a forest, created once and moved for every new forest.
 
     Trunks, canopies and the ground collide; the person is visual only (flying over her is not a crash).
-    Bank trees a forest does not use are parked 100 m under the ground.
+    Bank trees a forest does not use are parked 100 m under the ground. The ground has no visual shape;
+    cameras paint it (see :func:`backdrop`).
     """
 
     PARK_Z = -100.0
@@ -167,14 +168,21 @@ class ForestScene:
         p = self._p = client
         self.bank = bank
         half = size / 2.0
+        del half
+        # the ground collides but is not drawn: TinyRenderer spends more on one huge ground quad than on all
+        # the trees, so cameras paint ground and sky into the background instead (``backdrop``)
+        # (a body without a visual shape would be drawn from its collision plane: a huge checkerboard, so it
+        # gets a 1 cm visual box 1 km below the ground)
         ground_col = p.createCollisionShape(p.GEOM_PLANE)
-        ground_vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[half + 30, half + 30, 0.01], rgbaColor=GROUND_RGBA)
-        self.ground = p.createMultiBody(0, ground_col, ground_vis, [0, 0, -0.01])
+        ground_vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.01] * 3, visualFramePosition=[0, 0, -1000])
+        self.ground = p.createMultiBody(0, ground_col, ground_vis, [0, 0, 0])
         self.trunks, self.canopies = [], []
         for i in range(bank.n):
             r, h = float(bank.radius[i]), float(bank.height[i])
             col = p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=h)
-            vis = p.createVisualShape(p.GEOM_CYLINDER, radius=r, length=h, rgbaColor=TRUNK_RGBA)
+            # drawn as a square post: TinyRenderer renders a 12-triangle box ~3x faster than pybullet's
+            # tessellated cylinder, and at 64 x 64 pixels they look alike; it collides as an exact cylinder
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[r, r, h / 2], rgbaColor=TRUNK_RGBA)
             self.trunks.append(p.createMultiBody(0, col, vis, [0, 0, self.PARK_Z]))
             he = [float(v) for v in bank.canopy_half[i]]
             ccol = p.createCollisionShape(p.GEOM_BOX, halfExtents=he)
@@ -199,3 +207,54 @@ class ForestScene:
             p.resetBasePositionAndOrientation(self.canopies[slot], [0.0, 0.0, self.PARK_Z], ident)
         quat = p.getQuaternionFromEuler([0, 0, forest.person_yaw])
         p.resetBasePositionAndOrientation(self.person, forest.source.tolist(), quat)
+
+
+class TrunkGrid:
+    """A uniform grid over the trunks for "is any trunk surface within ``reach`` of (x, y)?" queries.
+
+    The environment asks it before calling pybullet's collision detection or ray tests: when no trunk is
+    near, pybullet would find nothing, so the call is skipped (an exact broad phase, not an approximation).
+    """
+
+    def __init__(self, xy: np.ndarray, radius: np.ndarray, cell: float):
+        self.cell = float(cell)
+        self.cells: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
+        for (x, y), r in zip(np.asarray(xy, dtype=np.float64).tolist(), np.asarray(radius).tolist()):
+            key = (int(x // self.cell), int(y // self.cell))
+            self.cells.setdefault(key, []).append((x, y, r))
+        self.max_radius = float(np.max(radius)) if len(radius) else 0.0
+
+    def any_within(self, x: float, y: float, reach: float) -> bool:
+        """True when some trunk's surface is within ``reach`` (m, horizontal) of ``(x, y)``.
+
+        Requires ``reach + max_radius <= cell`` (one ring of neighbour cells is searched).
+        """
+        i, j = int(x // self.cell), int(y // self.cell)
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                for tx, ty, r in self.cells.get((i + di, j + dj), ()):
+                    lim = reach + r
+                    if (tx - x) ** 2 + (ty - y) ** 2 <= lim * lim:
+                        return True
+        return False
+
+
+def backdrop(height: int, width: int, pitch: float, fov_deg: float) -> np.ndarray:
+    """Sky above and ground below the horizon for a camera pitched down by ``pitch`` (rad), no roll.
+
+    Returns (3, height, width) uint8. With a pinhole camera of vertical field of view ``fov_deg`` the
+    horizon is the image row whose normalised coordinate ``y_n = (1 - 2 (v + 0.5) / H) tan(fov / 2)``
+    equals ``tan(pitch)``; ground rows darken toward the bottom (nearer ground), sky rows lighten upward.
+    """
+    v = np.arange(height)
+    y_n = (1 - 2 * (v + 0.5) / height) * np.tan(np.radians(fov_deg) / 2)
+    below = y_n < np.tan(pitch)
+    img = np.empty((3, height, width), dtype=np.float64)
+    sky_top, sky_low = np.array([120, 170, 230.0]), np.array([200, 220, 240.0])
+    ground = np.array(GROUND_RGBA[:3]) * 255
+    t = np.clip((np.tan(pitch) - y_n) / 1.5, 0, 1)  # 0 at the horizon, 1 far below
+    for k in range(3):
+        sky = sky_low[k] + (sky_top[k] - sky_low[k]) * np.clip((y_n - np.tan(pitch)) / 1.0, 0, 1)
+        gnd = ground[k] * (1.05 - 0.35 * t)
+        img[k] = np.where(below, gnd, sky)[:, None]
+    return np.clip(img, 0, 255).astype(np.uint8)

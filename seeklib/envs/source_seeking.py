@@ -20,7 +20,7 @@ from pybullet_utils import bullet_client
 
 from seeklib.envs import rewards as R
 from seeklib.envs.drone import DRONE_RADIUS, build_drone, track_velocity, turn_toward, yaw_quaternion
-from seeklib.envs.forest import Forest, ForestScene, generate_forest, make_tree_bank
+from seeklib.envs.forest import Forest, ForestScene, TrunkGrid, backdrop, generate_forest, make_tree_bank
 
 OBS_MODES: tuple[str, ...] = ("state", "image")
 RENDER_MODES: tuple[str, ...] = ("rgb_array",)
@@ -156,6 +156,7 @@ class SourceSeekingEnv(gym.Env):
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
     HISTORY = 4  # K, the steps of history in the observation (and frames in the image stack)
+    CAMERA_TILT = 0.15  # the forward camera looks down by atan(0.15) ~ 8.5 deg
     S_MIN, S_MAX = 1e-3, 10.0  # the sensor's reading range (eq. 7 gives at most 10, at d = 0)
 
     def __init__(
@@ -282,7 +283,11 @@ class SourceSeekingEnv(gym.Env):
         self._scene = ForestScene(self._p, self.tree_bank, self.forest_size)
         self._drone = build_drone(self._p, [0.0, 0.0, ForestScene.PARK_Z])
         self._forest: Forest | None = None
+        self._canopy_low = float(np.min(self.tree_bank.canopy_bottom)) if self.tree_bank.n else np.inf
+        self.prune_checks = True  # skip pybullet queries that cannot find anything (exact; tests compare)
         self._proj = self._p.computeProjectionMatrixFOV(fov=90.0, aspect=1.0, nearVal=0.1, farVal=60.0)
+        self._chase_backdrop: np.ndarray | None = None
+        self._backdrop = backdrop(self.image_size, self.image_size, math.atan(self.CAMERA_TILT), 90.0)
         self._map_base: np.ndarray | None = None
 
     # ------------------------------------------------------------------------------------------------
@@ -306,6 +311,7 @@ class SourceSeekingEnv(gym.Env):
         self._forest = f
         self._source = [float(x) for x in f.source]
         self._scene.place(f)
+        self._grid = TrunkGrid(f.trunk_xy, f.trunk_radius, cell=self.ray_range + 0.5)
         self._pos = [float(x) for x in f.start]
         self._vel = [0.0, 0.0, 0.0]
         self._yaw = float(f.start_yaw)
@@ -354,11 +360,21 @@ class SourceSeekingEnv(gym.Env):
         for _ in range(self.substeps):
             self._pos, self._vel = track_velocity(self._pos, self._vel, v_cmd, h, self.tau)
             self._yaw = turn_toward(self._yaw, self._vel, h, self.max_yaw_rate)
+            x, y, z = self._pos
+            # broad phase: ask pybullet only when a trunk, the ground or a canopy is within reach
+            if (
+                not self.prune_checks
+                or z < DRONE_RADIUS + 0.05
+                or z > self._canopy_low - DRONE_RADIUS - 0.05
+                or self._grid.any_within(x, y, DRONE_RADIUS + 0.05)
+            ):
+                pb.resetBasePositionAndOrientation(drone, self._pos, yaw_quaternion(self._yaw), physicsClientId=cid)
+                pb.performCollisionDetection(physicsClientId=cid)
+                if pb.getContactPoints(bodyA=drone, physicsClientId=cid):
+                    collision = True
+                    break
+        if not collision:
             pb.resetBasePositionAndOrientation(drone, self._pos, yaw_quaternion(self._yaw), physicsClientId=cid)
-            pb.performCollisionDetection(physicsClientId=cid)
-            if pb.getContactPoints(bodyA=drone, physicsClientId=cid):
-                collision = True
-                break
         self._steps += 1
         pos = self._pos
         self._trajectory.append(list(pos))
@@ -415,6 +431,8 @@ class SourceSeekingEnv(gym.Env):
         if self.n_rays == 0:
             return []
         x, y, z = self._pos
+        if self.prune_checks and not self._grid.any_within(x, y, self.ray_range):
+            return [1.0] * self.n_rays  # nothing within reach: what pybullet's rays would report
         r0, r1 = DRONE_RADIUS + 0.01, self.ray_range
         dirs = self._ray_dirs2d
         starts = [(x + r0 * c, y + r0 * s_, z) for c, s_ in dirs]
@@ -471,20 +489,25 @@ class SourceSeekingEnv(gym.Env):
         n = size or self.image_size
         fwd = np.array([math.cos(self._yaw), math.sin(self._yaw), 0.0])
         pos = np.array(self._pos)
-        if chase:
-            eye = pos - 7.0 * fwd + np.array([0.0, 0.0, 3.5])
+        if chase:  # 4 m behind, 1.5 m above, looking at a point 2 m ahead of the drone
+            eye = pos - 4.0 * fwd + np.array([0.0, 0.0, 1.5])
             target = pos + 2.0 * fwd
             proj = p.computeProjectionMatrixFOV(fov=70.0, aspect=1.0, nearVal=0.1, farVal=80.0)
+            if self._chase_backdrop is None or self._chase_backdrop.shape[1] != n:
+                self._chase_backdrop = backdrop(n, n, math.atan2(1.5, 6.0), 70.0)
+            back = self._chase_backdrop
         else:
             eye = pos + (DRONE_RADIUS + 0.05) * fwd
-            target = eye + fwd + np.array([0.0, 0.0, -0.15])
+            target = eye + fwd + np.array([0.0, 0.0, -self.CAMERA_TILT])
             proj = self._proj
+            back = self._backdrop if n == self.image_size else backdrop(n, n, math.atan(self.CAMERA_TILT), 90.0)
         view = p.computeViewMatrix(eye.tolist(), target.tolist(), [0.0, 0.0, 1.0])
         _, _, rgba, _, _ = p.getCameraImage(
             n, n, view, proj, renderer=pybullet.ER_TINY_RENDERER, flags=pybullet.ER_NO_SEGMENTATION_MASK
         )
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(n, n, 4)[:, :, :3]
-        return np.ascontiguousarray(rgb.transpose(2, 0, 1))
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(n, n, 4)[:, :, :3].transpose(2, 0, 1)
+        empty = (rgb == 255).all(axis=0)  # TinyRenderer's white background: paint ground and sky there
+        return np.where(empty, back, rgb)
 
     def render(self):
         if self.render_mode is None:
