@@ -49,9 +49,11 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
     # 01 and 02: the lead's headline metrics; the results table also shows any other metric their files hold.
     "01_experience_replay": {},
     "02_target_networks": {},
-    "03_ddpg_source_seeking": {"final_return": "return", "success_rate": "pct"},
+    "03_ddpg_source_seeking": {"final_return": "return", "success_rate": "pct", "total_steps": "int",
+                               "eval_forests": "int"},
     "04_reward_shaping": {"success_rate_state": "pct", "success_rate_image": "pct",
-                          "baseline_success_rate": "pct",
+                          "baseline_success_rate": "pct", "total_steps": "int", "image_steps": "int",
+                          "eval_forests": "int",
                           # the tables that answer the seed's section 4.2, placed in the report's section 4
                           "visits": "table", "lr_grid": "table", "optimizers": "table", "rewards": "table",
                           "cosine_farming": "table", "ou_forms": "table", "ablation": "table"},
@@ -362,6 +364,9 @@ class ReportContext:
         """This project's results beside the seeds' and the published anchors, each with its budget."""
         steps = self.metric("06", "steps")
         frames = self.metric("05", "frames")
+        ddpg_03 = f"{self.metric('03', 'total_steps')} steps"
+        ddpg_04 = f"{self.metric('04', 'total_steps')} steps"
+        ddpg_04_image = f"{self.metric('04', 'image_steps')} steps"
         # (task, method, this project's metric, its budget, key into SEED_RESULTS, key into ANCHORS or None)
         rows = [
             ("Hopper-v5", "TD3", ("06", "hopper_eval_return"), f"{steps} steps", "hopper", "hopper"),
@@ -369,11 +374,11 @@ class ReportContext:
             ("PongNoFrameskip-v4", "D3QN", ("05", "pong_eval_return"), f"{frames} frames", "pong", "pong"),
             ("BreakoutNoFrameskip-v4", "D3QN", ("05", "breakout_eval_return"), f"{frames} frames", "breakout",
              "breakout"),
-            ("SourceSeeking-v0, reward eq. 6", "DDPG, seed's setting", ("03", "success_rate"),
-             "`report` profile", "source_seeking", None),
-            ("SourceSeeking-v0, state obs.", "DDPG + fixes", ("04", "success_rate_state"), "`report` profile",
+            ("SourceSeeking-v0, reward eq. 6", "DDPG, seed's setting", ("03", "success_rate"), ddpg_03,
              "source_seeking", None),
-            ("SourceSeeking-v0, image obs.", "DDPG + fixes", ("04", "success_rate_image"), "`report` profile",
+            ("SourceSeeking-v0, state obs.", "DDPG + fixes", ("04", "success_rate_state"), ddpg_04,
+             "source_seeking", None),
+            ("SourceSeeking-v0, image obs.", "DDPG + fixes", ("04", "success_rate_image"), ddpg_04_image,
              "source_seeking", None),
             ("SourceSeeking-v0", "scripted searcher", ("04", "baseline_success_rate"), "no training",
              "source_seeking_baseline", None),
