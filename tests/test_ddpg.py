@@ -127,9 +127,7 @@ def test_lr_decays_x01_every_100_epochs():
 
 def test_actions_stay_in_the_env_box_and_roundtrip():
     box = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
-    agent = DDPGAgent(
-        gym.spaces.Box(-1, 1, (3,), np.float32), box, DDPGConfig(learning_starts=0), device="cpu"
-    )
+    agent = DDPGAgent(gym.spaces.Box(-1, 1, (3,), np.float32), box, DDPGConfig(learning_starts=0), device="cpu")
     for _ in range(50):
         a = agent.act(np.zeros(3, np.float32), explore=True)
         assert a.shape == (1,) and -2.0 <= a[0] <= 2.0
@@ -158,9 +156,7 @@ def test_dict_observations_use_the_seed_nets():
 def test_checkpoint_roundtrip_gives_the_same_actions(tmp_path):
     from seeklib.checkpoint import load_checkpoint, save_checkpoint
 
-    agent = DDPGAgent(
-        gym.spaces.Box(-1, 1, (3,), np.float32), ACT, DDPGConfig(hidden=[16]), device="cpu", seed=3
-    )
+    agent = DDPGAgent(gym.spaces.Box(-1, 1, (3,), np.float32), ACT, DDPGConfig(hidden=[16]), device="cpu", seed=3)
     save_checkpoint(tmp_path / "c.pt", agent.checkpoint())
     clone = DDPGAgent.from_checkpoint(load_checkpoint(tmp_path / "c.pt"), device="cpu")
     o = np.array([0.1, -0.2, 0.3], np.float32)

@@ -178,9 +178,7 @@ def build_nets(obs_space: gym.Space, action_dim: int, hidden) -> tuple[nn.Module
     """Listings 1-2 for ``Dict(image, sensor)`` observations, MLPs for 1-D ``Box`` observations."""
     if isinstance(obs_space, gym.spaces.Dict):
         if set(obs_space.spaces) != {"image", "sensor"}:
-            raise ValueError(
-                f"Dict observations must have keys 'image' and 'sensor', got {sorted(obs_space.spaces)}"
-            )
+            raise ValueError(f"Dict observations must have keys 'image' and 'sensor', got {sorted(obs_space.spaces)}")
         shape = obs_space["image"].shape
         return _ImageActor(shape, action_dim), _ImageCritic(shape, action_dim)
     if isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1:
@@ -296,9 +294,7 @@ class DDPGAgent:
 
     def observe(self, obs, action, reward, next_obs, terminated, truncated) -> None:
         """Store one transition (the action as given to the env; kept normalised to [-1, 1])."""
-        self.buffer.add(
-            obs, self._from_env(action), float(reward), next_obs, bool(terminated), bool(truncated)
-        )
+        self.buffer.add(obs, self._from_env(action), float(reward), next_obs, bool(terminated), bool(truncated))
         self.num_steps += 1
 
     def on_episode_end(self) -> None:
@@ -322,14 +318,12 @@ class DDPGAgent:
             g["lr"] = c_lr
 
     def critic_loss(self, batch) -> dict[str, torch.Tensor]:
-        """Eq. 2-4 on a torch batch (``Batch.to_torch``): ``q`` (B,), ``q_next`` (B,), ``y`` (B,), ``loss``."""
+        """Eq. 2-4 on a torch batch (``Batch.to_torch``): ``q``, ``q_next``, ``y`` (all (B,)) and ``loss``."""
         cfg = self.config
         with torch.no_grad():
             s_boot = batch.next_obs if cfg.target_state == "next" else batch.obs  # "seed": eq. 3 as printed
             q_next = self.critic_target(s_boot, self.actor_target(s_boot))
-            y = ddpg_target(
-                batch.rewards.float(), batch.terminated.float(), q_next, cfg.gamma, cfg.reward_scale
-            )
+            y = ddpg_target(batch.rewards.float(), batch.terminated.float(), q_next, cfg.gamma, cfg.reward_scale)
         q = self.critic(batch.obs, batch.actions.float())  # eq. 2
         return {"q": q, "q_next": q_next, "y": y, "loss": F.mse_loss(q, y)}  # eq. 4
 

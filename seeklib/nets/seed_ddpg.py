@@ -91,9 +91,7 @@ class _Torso(nn.Module):
 
 def _check_image_shape(image_shape) -> tuple[int, int, int]:
     if len(image_shape) != 3 or image_shape[0] % 3 != 0:
-        raise ValueError(
-            f"image_shape must be (C, H, W) with C a multiple of 3 (stacked RGB), got {image_shape}"
-        )
+        raise ValueError(f"image_shape must be (C, H, W) with C a multiple of 3 (stacked RGB), got {image_shape}")
     return tuple(int(v) for v in image_shape)
 
 
@@ -131,7 +129,7 @@ class SeedActor(nn.Module):
 
 
 class SeedCritic(nn.Module):
-    """Listing 2: ``q(image, sensor, action) -> Q``, shape ``(B,)``, unbounded, LeakyReLU between fc layers."""
+    """Listing 2: ``q(image, sensor, action) -> Q``, shape ``(B,)``, unbounded; LeakyReLU in the fc part."""
 
     def __init__(self, image_shape=(12, 144, 256), action_dim: int = 3, init_w: float = 3e-3):
         super().__init__()

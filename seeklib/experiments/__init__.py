@@ -1,0 +1,1 @@
+"""Experiment helpers behind the lessons (training grids, held-out success, visitation maps)."""

@@ -1,0 +1,356 @@
+"""Experiments of lessons 03-04: DDPG on ``seeklib/SourceSeeking-v0``, held-out success, visitation maps.
+
+Everything a notebook of lessons 03 and 04 trains or measures goes through here, so the notebooks only
+choose configurations and draw:
+
+* ``env_factory(obs_mode, reward, **kw)`` -- the ``make_env(train)`` callable ``seeklib.train.train`` takes.
+* ``train_run(...)`` -- one DDPG (or TD3) run in a run directory; returns the agent and the run summary.
+* ``held_out_success(agent, ...)`` -- success rate on ``forests`` held-out forests (``HELD_OUT_SEED + i``,
+  the environment's evaluation set, shared with the scripted baseline), never used for a training reset.
+* ``VisitRecorder`` / ``visitation_maps`` -- where the drone went during training, in a frame that puts
+  the start at the origin and the source on the +x axis, so maps from different forests add up.
+* ``q_magnitudes(agent)`` -- the critic's Q on replayed states, to compare with the return's scale.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from seeklib.envs import SOURCE_SEEKING_ID, register_envs
+from seeklib.envs.baselines import HELD_OUT_SEED
+from seeklib.train import train
+
+#: Seed 003's setting (sec. 3.4-3.5): SGD 2e-3 decayed x0.1 every 100 epochs, tau = 1e-3, OU as printed.
+SEED_CONFIG: dict[str, Any] = {
+    "optimizer": "sgd",
+    "actor_lr": 2e-3,
+    "critic_lr": 2e-3,
+    "lr_decay": 0.1,
+    "lr_decay_epochs": 100,
+    "tau": 0.001,
+    "noise": "ou_seed",
+    "noise_sigma": 0.2,
+    "gamma": 0.99,
+    "batch_size": 64,
+    "target_state": "next",
+    "hidden": [128, 128],
+}
+
+#: The fixes of lesson 04, each measured by its ablation: Adam with a faster critic, the standard OU form,
+#: a faster soft update, and (outside the agent) the shaped reward and the Delta-log-s observation.
+FIXED_CONFIG: dict[str, Any] = {
+    "optimizer": "adam",
+    "actor_lr": 3e-4,
+    "critic_lr": 1e-3,
+    "lr_decay_epochs": 0,
+    "tau": 0.005,
+    "noise": "ou",
+    "noise_sigma": 0.2,
+    "gamma": 0.99,
+    "batch_size": 64,
+    "target_state": "next",
+    "hidden": [128, 128],
+}
+
+
+class VisitRecorder(gym.Wrapper):
+    """Record every position of the drone in a source-aligned frame during training.
+
+    The frame: origin at the episode's start, +x towards the source, lengths divided by the start-source
+    distance ``d0`` -- so the source is always at ``(1, 0)`` and maps over many forests add up.
+    ``self.visits`` is a list of ``(global_step, x, y)``.
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.visits: list[tuple[int, float, float]] = []
+        self.t = 0
+        self._origin = np.zeros(2)
+        self._rot = np.eye(2)
+        self._scale = 1.0
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        forest = self.env.unwrapped.forest
+        start, source = np.asarray(forest.start[:2], float), np.asarray(forest.source[:2], float)
+        delta = source - start
+        self._scale = float(np.linalg.norm(delta)) or 1.0
+        c, s = delta / self._scale
+        self._origin, self._rot = start, np.array([[c, s], [-s, c]])
+        self._record(info)
+        return obs, info
+
+    def _record(self, info) -> None:
+        p = (np.asarray(info["position"][:2], float) - self._origin) @ self._rot.T / self._scale
+        self.visits.append((self.t, float(p[0]), float(p[1])))
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.t += 1
+        self._record(out[4])
+        return out
+
+
+def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | None = None, **env_kwargs):
+    """A ``make_env(train: bool) -> gym.Env`` for ``seeklib.train.train``.
+
+    Args:
+        obs_mode: ``"state"`` or ``"image"``.
+        reward: ``"eq6"``, ``"eq16"``, ``"eq17"`` or ``"shaped"``.
+        record: if a list, the training env is wrapped in ``VisitRecorder`` and appended to it.
+        env_kwargs: passed to ``gymnasium.make`` (``image_size``, ``forest_size``, ...).
+    """
+
+    register_envs()  # idempotent; also covers an install where ``import seeklib`` did not run __init__
+
+    def make_env(train: bool = True) -> gym.Env:
+        env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, reward=reward, **env_kwargs)
+        if train and record is not None:
+            env = VisitRecorder(env)
+            record.append(env)
+        return env
+
+    return make_env
+
+
+def make_agent(algo: str, env: gym.Env, config: dict | None, seed: int, device: str = "cpu"):
+    """A DDPG (``seeklib.agents.ddpg``) or TD3 (``seeklib.agents.td3``, if present) agent for ``env``."""
+    if algo == "ddpg":
+        from seeklib.agents.ddpg import DDPGAgent, DDPGConfig
+
+        return DDPGAgent(env.observation_space, env.action_space, DDPGConfig(**(config or {})), device, seed)
+    if algo == "td3":
+        from seeklib.agents.td3 import TD3Agent, TD3Config
+
+        return TD3Agent(env.observation_space, env.action_space, TD3Config(**(config or {})), device, seed)
+    raise ValueError(f"unknown algo {algo!r}; valid here: ddpg, td3")
+
+
+def train_run(
+    config: dict | None,
+    *,
+    run_dir: str | Path | None,
+    total_steps: int,
+    seed: int = 0,
+    obs_mode: str = "state",
+    reward: str = "shaped",
+    algo: str = "ddpg",
+    eval_every: int = 0,
+    eval_episodes: int = 10,
+    record_visits: bool = False,
+    env_kwargs: dict | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    device: str = "cpu",
+) -> dict[str, Any]:
+    """Train one agent; returns ``{"agent", "summary", "visits", "wall_time_s", "run_dir"}``.
+
+    ``visits`` is an array ``(n, 3)`` of ``(step, x, y)`` in the source-aligned frame (``record_visits``).
+    """
+    torch.set_num_threads(1)
+    env_kwargs = dict(env_kwargs or {})
+    recorders: list[VisitRecorder] = []
+    make_env = env_factory(obs_mode, reward, record=recorders if record_visits else None, **env_kwargs)
+    probe = make_env(train=False)
+    agent = make_agent(algo, probe, config, seed, device)
+    probe.close()
+    started = time.time()
+    summary = train(
+        agent,
+        make_env,
+        total_steps,
+        run_dir,
+        eval_every=eval_every,
+        eval_episodes=eval_episodes,
+        seed=seed,
+        resume=resume,
+        progress=progress,
+        log_every=min(1_000, max(10, total_steps // 100)),
+        extra_config={"env": {"obs_mode": obs_mode, "reward": reward, **env_kwargs}},
+    )
+    visits = np.array(recorders[0].visits, dtype=np.float32) if recorders else np.zeros((0, 3), np.float32)
+    return {
+        "agent": agent,
+        "summary": summary,
+        "visits": visits,
+        "wall_time_s": time.time() - started,
+        "run_dir": str(run_dir) if run_dir else None,
+    }
+
+
+def held_out_success(
+    agent,
+    *,
+    obs_mode: str = "state",
+    reward: str = "shaped",
+    forests: int = 100,
+    env_kwargs: dict | None = None,
+    progress: bool = False,
+) -> dict[str, float]:
+    """The noise-free policy on the environment's held-out forests ``HELD_OUT_SEED + i``, ``i < forests``.
+
+    The same forests as the scripted baseline (``seeklib.envs.baselines.evaluate_policy``). Training resets use
+    the run's seed once and then the env's own generator, never these seeds. Returns ``success_rate``,
+    ``collision_rate``, ``out_of_area_rate``, ``timeout_rate``, ``mean_steps``, ``mean_final_distance``,
+    ``eval_return_mean``, ``eval_return_std`` and ``eval_length_mean``.
+    """
+    from seeklib.envs.baselines import evaluate_policy
+
+    env = env_factory(obs_mode, reward, **(env_kwargs or {}))(train=False)
+    try:
+        res = evaluate_policy(
+            lambda obs: agent.act(obs, explore=False), forests, seed=HELD_OUT_SEED, env=env, progress=progress
+        )
+    finally:
+        env.close()
+    out = res.summary()
+    returns = [e["return"] for e in res.episodes]
+    out.update(
+        eval_return_mean=float(np.mean(returns)),
+        eval_return_std=float(np.std(returns)),
+        eval_length_mean=float(res.mean_steps),
+        forests=forests,
+    )
+    return out
+
+
+def baseline_success(forests: int = 100, reward: str = "shaped", env_kwargs: dict | None = None) -> dict:
+    """The scripted signal-only searcher (``seeklib.envs.baselines.GradientSearcher``) on the same forests."""
+    from seeklib.envs.baselines import GradientSearcher, evaluate_policy
+
+    env = env_factory("state", reward, **(env_kwargs or {}))(train=False)
+    try:
+        res = evaluate_policy(GradientSearcher.for_env(env), forests, seed=HELD_OUT_SEED, env=env, progress=False)
+    finally:
+        env.close()
+    return {**res.summary(), "forests": forests}
+
+
+@torch.no_grad()
+def q_magnitudes(agent, n: int = 1024) -> dict[str, float]:
+    """Statistics of ``q(s, mu(s))`` on ``n`` replayed states, and of the replayed rewards."""
+    batch = agent.buffer.sample(min(n, len(agent.buffer))).to_torch(agent.device)
+    q = agent.critic(batch.obs, agent.actor(batch.obs))
+    return {
+        "q_mean": float(q.mean()),
+        "q_abs_max": float(q.abs().max()),
+        "q_std": float(q.std()),
+        "reward_mean": float(batch.rewards.mean()),
+        "reward_std": float(batch.rewards.std()),
+    }
+
+
+def visitation_maps(visits: np.ndarray, edges: list[int], bins: int = 40, extent: float = 1.5):
+    """2-D histograms of the drone's source-aligned positions in the step windows ``[edges[i], edges[i+1])``.
+
+    Returns ``(hists, extent)`` with ``hists`` of shape ``(len(edges) - 1, bins, bins)`` normalised to sum 1
+    (rows: y, columns: x) and the plotting extent ``(-extent, extent, -extent, extent)`` in units of d0.
+    """
+    out = []
+    rng = [[-extent, extent], [-extent, extent]]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = visits[(visits[:, 0] >= lo) & (visits[:, 0] < hi)]
+        h, _, _ = np.histogram2d(sel[:, 2], sel[:, 1], bins=bins, range=rng)
+        out.append(h / max(h.sum(), 1.0))
+    return np.stack(out), (-extent, extent, -extent, extent)
+
+
+def visit_stats(visits: np.ndarray, edges: list[int]) -> list[dict[str, float]]:
+    """Per window: mean progress along the start->source axis (x, 1 = at the source) and the fraction of
+    positions within 0.1 d0 of the start -- "the replay buffer fills with the same states"."""
+    rows = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = visits[(visits[:, 0] >= lo) & (visits[:, 0] < hi)]
+        if len(sel) == 0:
+            rows.append({"from_step": lo, "to_step": hi, "mean_progress": float("nan"), "near_start": float("nan")})
+            continue
+        near = np.hypot(sel[:, 1], sel[:, 2]) < 0.1
+        rows.append(
+            {
+                "from_step": int(lo),
+                "to_step": int(hi),
+                "mean_progress": float(sel[:, 1].mean()),
+                "near_start": float(near.mean()),
+            }
+        )
+    return rows
+
+
+def read_csv(run_dir: str | Path, name: str):
+    """``progress.csv`` / ``eval.csv`` of a run as a pandas DataFrame."""
+    import pandas as pd
+
+    return pd.read_csv(Path(run_dir) / name)
+
+
+def runs_dir(profile: str, notebook: str) -> Path:
+    """``build/runs/<profile>/<notebook>`` under the repository (or ``$SEEKLIB_ROOT``); git-ignored."""
+    import os
+
+    from seeklib.figures import REPO_ROOT
+
+    out = Path(os.environ.get("SEEKLIB_ROOT", REPO_ROOT)) / "build" / "runs" / profile / notebook
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def run_variant(
+    name: str,
+    config: dict,
+    *,
+    root: Path,
+    total_steps: int,
+    seed: int = 0,
+    reward: str = "shaped",
+    obs_mode: str = "state",
+    algo: str = "ddpg",
+    forests: int = 20,
+    record_visits: bool = False,
+    env_kwargs: dict | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train (or resume a finished run of) one configuration, then measure it on ``forests`` held-out forests.
+
+    The run lives in ``root/<name>_s<seed>``; the held-out result is cached in ``heldout.json`` there and the
+    visits in ``visits.npy``, so re-executing a notebook reuses finished runs. Returns ``train_run``'s dict
+    plus ``heldout`` (see ``held_out_success``), ``q`` (``q_magnitudes``) and ``name``, ``seed``.
+    """
+    import json
+
+    run_dir = Path(root) / f"{name}_s{seed}"
+    out = train_run(
+        config,
+        run_dir=run_dir,
+        total_steps=total_steps,
+        seed=seed,
+        obs_mode=obs_mode,
+        reward=reward,
+        algo=algo,
+        record_visits=record_visits,
+        env_kwargs=env_kwargs,
+        resume=True,
+        progress=progress,
+    )
+    visits_path = run_dir / "visits.npy"
+    if record_visits and len(out["visits"]) > 1:
+        np.save(visits_path, out["visits"])
+    elif visits_path.exists():
+        out["visits"] = np.load(visits_path)
+    cache = run_dir / "heldout.json"
+    key = f"{forests}:{total_steps}"
+    cached = json.loads(cache.read_text()) if cache.exists() else {}
+    if key not in cached:
+        cached[key] = held_out_success(
+            out["agent"], obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs
+        )
+        cache.write_text(json.dumps(cached, indent=1))
+    out["heldout"] = cached[key]
+    out["q"] = q_magnitudes(out["agent"]) if len(getattr(out["agent"], "buffer", [])) > 1 else {}
+    out.update(name=name, seed=seed)
+    return out
