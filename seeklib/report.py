@@ -46,8 +46,11 @@ SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "ma
 # --------------------------------------------------------------------------------------------------
 REQUIRED_METRICS: dict[str, dict[str, str]] = {
     "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct"},
-    # 01 and 02: the lead's headline metrics; the results table also shows any other metric their files hold.
-    "01_experience_replay": {},
+    # Every results table also shows any other metric the lesson's file holds.
+    "01_experience_replay": {"lag1_autocorrelation": "num", "batch_lag1_consecutive": "num",
+                             "batch_lag1_replay": "num", "online_final_eval_return": "return",
+                             "best_replay_final_eval_return": "return", "uniform_final_eval_return": "return",
+                             "prioritized_final_eval_return": "return", "total_steps": "int"},
     "02_target_networks": {},
     "03_ddpg_source_seeking": {"final_return": "return", "success_rate": "pct", "total_steps": "int",
                                "eval_forests": "int"},
