@@ -38,37 +38,117 @@ def current_profile() -> str:
 BUDGETS: dict[str, dict[str, dict[str, Any]]] = {}
 
 # ---- 00_source_seeking_env ----------------------------------------------------------------------
+# eval_forests: held-out forests per baseline; noise_levels: sensor noise (relative std) swept for the
+# scripted searcher; speed_steps: env steps timed per observation mode (image mode times a fifth).
 BUDGETS["00_source_seeking_env"] = {
-    "smoke": {"eval_forests": 3},
-    "tutorial": {"eval_forests": 100},
-    "report": {"eval_forests": 100},
-    "paper": {"eval_forests": 100},
+    "smoke": {"eval_forests": 3, "noise_levels": [0.0], "speed_steps": 500},
+    "tutorial": {"eval_forests": 100, "noise_levels": [0.0, 0.01], "speed_steps": 3_000},
+    "report": {"eval_forests": 100, "noise_levels": [0.0, 0.005, 0.01, 0.02, 0.05], "speed_steps": 10_000},
+    "paper": {"eval_forests": 100, "noise_levels": [0.0, 0.005, 0.01, 0.02, 0.05], "speed_steps": 10_000},
 }
 
 # ---- 01_experience_replay -----------------------------------------------------------------------
+# DQN on CartPole-v1: online (a buffer no larger than a batch) vs replay buffers of several sizes, and
+# prioritized vs uniform replay. ~500 env steps/s per run on one core of this machine.
 BUDGETS["01_experience_replay"] = {
-    "smoke": {"total_steps": 600, "seeds": [0], "buffer_sizes": [100, 500], "eval_episodes": 2},
-    "tutorial": {"total_steps": 15_000, "seeds": [0, 1, 2], "buffer_sizes": [500, 50_000], "eval_episodes": 5},
+    "smoke": {
+        "total_steps": 600,
+        "seeds": [0],
+        "buffer_sizes": [500],
+        "eval_every": 300,
+        "eval_episodes": 2,
+        "learning_starts": 100,
+        "eps_decay_steps": 400,
+        "per_buffer_size": 500,
+        "corr_steps": 2_000,
+        "workers": 1,
+    },
+    "tutorial": {
+        "total_steps": 10_000,
+        "seeds": [0, 1, 2],
+        "buffer_sizes": [10_000],
+        "eval_every": 1_000,
+        "eval_episodes": 5,
+        "learning_starts": 1_000,
+        "eps_decay_steps": 5_000,
+        "per_buffer_size": 10_000,
+        "corr_steps": 10_000,
+        "workers": 2,
+    },
     "report": {
-        "total_steps": 40_000,
-        "seeds": [0, 1, 2, 3, 4],
+        "total_steps": 30_000,
+        "seeds": [0, 1, 2],
         "buffer_sizes": [1_000, 10_000, 100_000],
+        "eval_every": 1_500,
         "eval_episodes": 10,
+        "learning_starts": 1_000,
+        "eps_decay_steps": 10_000,
+        "per_buffer_size": 10_000,
+        "corr_steps": 20_000,
+        "workers": 2,
     },
     "paper": {
         "total_steps": 100_000,
         "seeds": list(range(10)),
         "buffer_sizes": [1_000, 10_000, 100_000],
+        "eval_every": 5_000,
         "eval_episodes": 10,
+        "learning_starts": 1_000,
+        "eps_decay_steps": 20_000,
+        "per_buffer_size": 10_000,
+        "corr_steps": 50_000,
+        "workers": 2,
     },
 }
 
 # ---- 02_target_networks -------------------------------------------------------------------------
+# The tail-chasing demo (fitted Q on fixed CartPole data), then DQN with no target / hard every 30 updates /
+# soft tau = 0.001 (the seed's) and 0.005.
 BUDGETS["02_target_networks"] = {
-    "smoke": {"total_steps": 600, "seeds": [0], "eval_episodes": 2, "divergence_updates": 200},
-    "tutorial": {"total_steps": 15_000, "seeds": [0, 1, 2], "eval_episodes": 5, "divergence_updates": 3_000},
-    "report": {"total_steps": 40_000, "seeds": [0, 1, 2, 3, 4], "eval_episodes": 10, "divergence_updates": 10_000},
-    "paper": {"total_steps": 100_000, "seeds": list(range(10)), "eval_episodes": 10, "divergence_updates": 10_000},
+    "smoke": {
+        "total_steps": 600,
+        "seeds": [0],
+        "eval_every": 300,
+        "eval_episodes": 2,
+        "learning_starts": 100,
+        "eps_decay_steps": 400,
+        "divergence_updates": 200,
+        "divergence_seeds": [0],
+        "workers": 1,
+    },
+    "tutorial": {
+        "total_steps": 10_000,
+        "seeds": [0, 1, 2],
+        "eval_every": 1_000,
+        "eval_episodes": 5,
+        "learning_starts": 1_000,
+        "eps_decay_steps": 5_000,
+        "divergence_updates": 3_000,
+        "divergence_seeds": [0],
+        "workers": 2,
+    },
+    "report": {
+        "total_steps": 30_000,
+        "seeds": [0, 1, 2],
+        "eval_every": 1_500,
+        "eval_episodes": 10,
+        "learning_starts": 1_000,
+        "eps_decay_steps": 10_000,
+        "divergence_updates": 10_000,
+        "divergence_seeds": [0, 1, 2],
+        "workers": 2,
+    },
+    "paper": {
+        "total_steps": 100_000,
+        "seeds": list(range(10)),
+        "eval_every": 5_000,
+        "eval_episodes": 10,
+        "learning_starts": 1_000,
+        "eps_decay_steps": 20_000,
+        "divergence_updates": 20_000,
+        "divergence_seeds": [0, 1, 2, 3, 4],
+        "workers": 2,
+    },
 }
 
 # ---- 03_ddpg_source_seeking ---------------------------------------------------------------------

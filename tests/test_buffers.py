@@ -40,8 +40,9 @@ def test_terminated_and_truncated_are_kept_apart():
 
 
 def test_dict_observations_and_uint8_images_stay_compact():
-    space = gym.spaces.Dict({"image": gym.spaces.Box(0, 255, (12, 8, 8), np.uint8),
-                             "sensor": gym.spaces.Box(0, 10, (4,), np.float32)})
+    space = gym.spaces.Dict(
+        {"image": gym.spaces.Box(0, 255, (12, 8, 8), np.uint8), "sensor": gym.spaces.Box(0, 10, (4,), np.float32)}
+    )
     buf = ReplayBuffer(10, space, gym.spaces.Box(-1, 1, (3,), np.float32), seed=0)
     assert buf.obs["image"].dtype == np.uint8 and buf.obs["image"].nbytes == 10 * 12 * 8 * 8
     o = space.sample()
@@ -54,7 +55,12 @@ def test_dict_observations_and_uint8_images_stay_compact():
 
 def test_bad_input_fails_clearly():
     buf = ReplayBuffer(10, BOX, DISCRETE)
-    with pytest.raises(ValueError, match=r"cannot sample 4 transitions from a buffer holding 0; valid batch sizes"):
+    with pytest.raises(ValueError, match=r"cannot sample 4 transitions from an empty buffer"):
+        buf.sample(4)
+    fill(buf, 3)
+    with pytest.raises(
+        ValueError, match=r"cannot sample 4 transitions from a buffer holding 3; valid batch sizes are 1..3"
+    ):
         buf.sample(4)
     with pytest.raises(ValueError, match=r"obs has shape \(2,\), expected \(3,\)"):
         buf.add(np.zeros(2), 0, 0.0, np.zeros(3), False, False)

@@ -31,8 +31,19 @@ def test_cli_bad_input_one_line_exit_2(args, message):
 
 
 def test_cli_trains_and_resumes(tmp_path):
-    base = ["--env_name", "CartPole-v1", "--algo", "dqn", "--run_dir", str(tmp_path), "--eval_every", "300",
-            "--eval_episodes", "1", "--no_progress"]
+    base = [
+        "--env_name",
+        "CartPole-v1",
+        "--algo",
+        "dqn",
+        "--run_dir",
+        str(tmp_path),
+        "--eval_every",
+        "300",
+        "--eval_episodes",
+        "1",
+        "--no_progress",
+    ]
     assert run_cli(*base, "--total_steps", "600").returncode == 0
     out = run_cli(*base, "--total_steps", "900", "--resume")
     assert out.returncode == 0, out.stderr
@@ -54,8 +65,15 @@ def test_savefig_writes_sidecar_outside_figures_unless_report(tmp_path, monkeypa
     monkeypatch.setenv("SEEKLIB_ROOT", str(tmp_path))
     fig, ax = plt.subplots()
     ax.plot([0, 1], [0, 1])
-    png = figures.savefig(fig, "01_demo", notebook="01_experience_replay", profile="smoke", seeds=[0, 1],
-                          metrics={"final": 1.5}, started=0.0)
+    png = figures.savefig(
+        fig,
+        "01_demo",
+        notebook="01_experience_replay",
+        profile="smoke",
+        seeds=[0, 1],
+        metrics={"final": 1.5},
+        started=0.0,
+    )
     assert png == tmp_path / "build" / "figures" / "smoke" / "01_demo.png" and png.exists()
     side = json.loads(png.with_suffix(".json").read_text())
     assert set(side) == {"notebook", "profile", "git_commit", "seeds", "wall_time_s", "machine", "metrics"}

@@ -20,9 +20,12 @@ def test_dqn_targets_by_hand():
 
 def _agent(**kw):
     obs_space = gym.spaces.Box(-1, 1, (2,), np.float32)
-    agent = DQNAgent(obs_space, gym.spaces.Discrete(2), DQNConfig(hidden=(4,), batch_size=2, buffer_size=4,
-                                                                    learning_starts=0, huber=False, **kw),
-                     device="cpu")
+    agent = DQNAgent(
+        obs_space,
+        gym.spaces.Discrete(2),
+        DQNConfig(hidden=(4,), batch_size=2, buffer_size=4, learning_starts=0, huber=False, **kw),
+        device="cpu",
+    )
     return agent
 
 
@@ -47,9 +50,16 @@ def test_dqn_update_uses_target_net_and_flags(double):
         q = agent.q(torch.tensor(obs)).gather(1, torch.tensor([[0], [1]])).squeeze(1)
         expected_loss = ((q - y) ** 2).mean()
     # make sampling return exactly this batch, in order
-    agent.buffer.sample = lambda n: Batch(obs, np.array([0, 1]), np.array([1.0, 1.0], np.float32), nxt,
-                                          np.array([0.0, 1.0], np.float32), np.array([1.0, 0.0], np.float32),
-                                          np.ones(2, np.float32), np.array([0, 1]))
+    agent.buffer.sample = lambda n: Batch(
+        obs,
+        np.array([0, 1]),
+        np.array([1.0, 1.0], np.float32),
+        nxt,
+        np.array([0.0, 1.0], np.float32),
+        np.array([1.0, 0.0], np.float32),
+        np.ones(2, np.float32),
+        np.array([0, 1]),
+    )
     out = agent.update(step=1)
     assert out["loss/q"] == pytest.approx(expected_loss.item(), rel=1e-5)
 

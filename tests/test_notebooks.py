@@ -20,9 +20,29 @@ def test_notebook_runs_in_smoke(path, tmp_path):
     prepared = ROOT / "build" / "nbval" / path.name
     prepared.parent.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "SEEKLIB_PROFILE": "smoke", "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1"}
-    subprocess.run([sys.executable, "-m", "papermill", "--prepare-only", "-p", "profile", "smoke", str(path),
-                    str(prepared)], check=True, capture_output=True, env=env, cwd=ROOT / "notebooks")
-    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--nbval-lax",
-                          "--nbval-cell-timeout=300", str(prepared)], capture_output=True, text=True, env=env,
-                         cwd=ROOT / "notebooks", timeout=900)
+    subprocess.run(
+        [sys.executable, "-m", "papermill", "--prepare-only", "-p", "profile", "smoke", str(path), str(prepared)],
+        check=True,
+        capture_output=True,
+        env=env,
+        cwd=ROOT / "notebooks",
+    )
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "--nbval-lax",
+            "--nbval-cell-timeout=300",
+            str(prepared),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT / "notebooks",
+        timeout=900,
+    )
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]

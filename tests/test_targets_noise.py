@@ -13,7 +13,10 @@ from seeklib.targets import PeriodicHardUpdate, hard_update, soft_update
 
 def nets():
     torch.manual_seed(0)
-    online, target = nn.Sequential(nn.Linear(2, 3), nn.BatchNorm1d(3)), nn.Sequential(nn.Linear(2, 3), nn.BatchNorm1d(3))
+    online, target = (
+        nn.Sequential(nn.Linear(2, 3), nn.BatchNorm1d(3)),
+        nn.Sequential(nn.Linear(2, 3), nn.BatchNorm1d(3)),
+    )
     with torch.no_grad():
         for p in online.parameters():
             p.fill_(1.0)

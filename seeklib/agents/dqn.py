@@ -42,6 +42,7 @@ class DQNConfig:
     replay: str = "uniform"  # "uniform" | "prioritized"
     alpha: float = 0.6  # PER: prioritisation exponent
     beta0: float = 0.4  # PER: initial importance-sampling exponent (annealed to 1)
+    beta_steps: int = 50_000  # PER: updates over which beta reaches 1
     learning_starts: int = 1_000  # env steps of pure exploration before the first update
     train_freq: int = 1  # env steps per update
     target_update: str = "hard"  # "none" | "hard" | "soft"
@@ -100,7 +101,7 @@ class DQNAgent(CheckpointMixin):
         self.optimizer = torch.optim.Adam(self.q.parameters(), lr=c.lr)
         self.hard_sync = PeriodicHardUpdate(c.target_period)
         buffer_cls = PrioritizedReplayBuffer if c.replay == "prioritized" else ReplayBuffer
-        kwargs = {"alpha": c.alpha, "beta0": c.beta0} if c.replay == "prioritized" else {}
+        kwargs = {"alpha": c.alpha, "beta0": c.beta0, "beta_steps": c.beta_steps} if c.replay == "prioritized" else {}
         self.buffer = buffer_cls(c.buffer_size, obs_space, action_space, seed=seed, **kwargs)
         self.rng = np.random.default_rng(seed)
         self.steps = 0  # env steps seen

@@ -113,6 +113,7 @@ class FrameReplayBuffer:
         self._dirty: dict[int, float] = {}  # slot -> new tree priority, flushed once per add call
         self.num_valid = 0
         self.transitions_added = 0
+        self.last_slot = -1
 
     # ------------------------------------------------------------------ writing
     def _write_frame(self, s: int, frame: np.ndarray) -> int:
@@ -162,6 +163,7 @@ class FrameReplayBuffer:
         self._write_frame(s, next_obs[-1])
         self.term[g], self.trunc[g] = bool(terminated), bool(truncated)
         self._last_next[s] = next_obs.copy()
+        self.last_slot = g  # where this transition lives (tests map slots back to what was added)
         pending = self._pending[s]
         pending.append(g)
         if terminated or truncated:

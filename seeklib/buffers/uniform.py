@@ -129,6 +129,8 @@ class ReplayBuffer:
     def _check_can_sample(self, batch_size: int) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if self.size == 0:
+            raise ValueError(f"cannot sample {batch_size} transitions from an empty buffer; add transitions first")
         if batch_size > self.size:
             raise ValueError(
                 f"cannot sample {batch_size} transitions from a buffer holding {self.size}; "
