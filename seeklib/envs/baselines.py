@@ -236,3 +236,59 @@ def evaluate_policy(
         episodes=records,
         wall_time_s=time.time() - t0,
     )
+
+
+def rollout(env: gym.Env, policy, seed: int, *, frames: bool = False) -> dict:
+    """One episode of ``policy`` on forest ``seed``; returns per-step arrays for plotting.
+
+    Keys: ``positions`` (T + 1, 3), ``distance`` (T + 1,), ``signal`` (T + 1,), ``rewards`` (T,),
+    ``reward_terms`` (dict of (T,) arrays), ``actions`` (T, 3), ``outcome`` ("success" | "collision" |
+    "out_of_area" | "timeout"), ``observations`` (list), and with ``frames=True`` ``renders`` (list of
+    ``env.render()`` images; needs ``render_mode="rgb_array"``).
+    """
+    obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    pos, dist, sig, rews, acts, terms, observations = (
+        [info["position"]],
+        [info["distance"]],
+        [info["signal"]],
+        [],
+        [],
+        [],
+        [obs],
+    )
+    renders = [env.render()] if frames else []
+    while True:
+        a = policy(obs)
+        obs, r, terminated, truncated, info = env.step(a)
+        pos.append(info["position"])
+        dist.append(info["distance"])
+        sig.append(info["signal"])
+        rews.append(r)
+        acts.append(np.asarray(a))
+        terms.append(info["reward_terms"])
+        observations.append(obs)
+        if frames:
+            renders.append(env.render())
+        if terminated or truncated:
+            break
+    if info["is_success"]:
+        outcome = "success"
+    elif info["collision"]:
+        outcome = "collision"
+    elif info["out_of_area"]:
+        outcome = "out_of_area"
+    else:
+        outcome = "timeout"
+    return {
+        "positions": np.array(pos),
+        "distance": np.array(dist),
+        "signal": np.array(sig),
+        "rewards": np.array(rews),
+        "actions": np.array(acts),
+        "reward_terms": {k: np.array([t[k] for t in terms]) for k in terms[0]},
+        "observations": observations,
+        "outcome": outcome,
+        "renders": renders,
+    }

@@ -535,7 +535,7 @@ class SourceSeekingEnv(gym.Env):
                 canopy |= (np.abs(wx - x) <= hx) & (np.abs(wy - y) <= hy)
             img[canopy] = (0.55 * img[canopy] + 0.45 * np.array([40, 110, 45])).astype(np.uint8)
             for (x, y), r in zip(f.trunk_xy, f.trunk_radius):
-                img[(wx - x) ** 2 + (wy - y) ** 2 <= max(r, 0.6) ** 2] = (90, 55, 25)
+                img[(wx - x) ** 2 + (wy - y) ** 2 <= max(r, 0.8) ** 2] = (90, 55, 25)
             sx, sy = f.source[:2]
             rr = (wx - sx) ** 2 + (wy - sy) ** 2
             img[np.abs(np.sqrt(rr) - self.success_radius) < 0.35] = (220, 60, 40)
