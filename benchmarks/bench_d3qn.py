@@ -1,0 +1,165 @@
+"""D3QN speed on this CPU: the whole training loop against a plain fp32 PyTorch DQN loop of the same size.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_d3qn.py [--env PongNoFrameskip-v4] [--steps 4000] [--threads 1]
+
+Both loops learn on the same game with the same network (Nature torso + dueling head), batch 32, one update
+per 4 agent steps, after the same warm-up. They differ only in engineering:
+
+| plain fp32 loop                                   | seeklib's ``train_d3qn``                               |
+|---------------------------------------------------|--------------------------------------------------------|
+| one game, one forward pass per action             | ``num_envs`` games in ale-py's C++ vector env, batched |
+| full (4, 84, 84) stacks for obs and next_obs      | each frame stored once, stacks rebuilt by index        |
+| uniform ``np.random.randint`` sampling            | prioritized sampling on the vectorised sum tree, n-step |
+| fp32 NCHW convolutions                            | bf16 autocast + channels-last (oneDNN / AMX)           |
+
+It prints agent steps per second of both loops side by side, their ratio, and the time of one update
+(sample excluded) at batch 32 in fp32, fp32 channels-last and bf16 channels-last.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+
+def plain_fp32_loop(env_id: str, steps: int, warmup: int, seed: int = 0) -> float:
+    """A textbook DQN loop (CleanRL-style) with the same net: returns agent steps/s over ``steps``."""
+    from seeklib.agents.d3qn import double_dqn_targets
+    from seeklib.envs.atari import make_atari
+    from seeklib.nets.atari import DuelingQNetwork
+
+    env = make_atari(env_id, train=True)
+    n_act = env.action_space.n
+    q, q_t = DuelingQNetwork(n_act), DuelingQNetwork(n_act)
+    q_t.load_state_dict(q.state_dict())
+    opt = torch.optim.Adam(q.parameters(), lr=1e-4, eps=1.5e-4)
+    cap = warmup + steps + 10
+    obs_buf = np.zeros((cap, 4, 84, 84), np.uint8)
+    next_buf = np.zeros((cap, 4, 84, 84), np.uint8)
+    act_buf, rew_buf, term_buf = np.zeros(cap, np.int64), np.zeros(cap, np.float32), np.zeros(cap, np.float32)
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    n = 0
+    t0 = None
+    for t in range(warmup + steps):
+        if t == warmup:
+            t0 = time.perf_counter()
+        if rng.random() < 0.1:
+            a = int(rng.integers(n_act))
+        else:
+            with torch.no_grad():
+                a = int(q(torch.as_tensor(obs).unsqueeze(0)).argmax())
+        nxt, r, te, tr, _ = env.step(a)
+        obs_buf[n], next_buf[n], act_buf[n], rew_buf[n], term_buf[n] = obs, nxt, a, r, te
+        n += 1
+        obs = env.reset()[0] if (te or tr) else nxt
+        if t >= 200 and t % 4 == 0:
+            i = rng.integers(0, n, 32)
+            o, nx = torch.as_tensor(obs_buf[i]), torch.as_tensor(next_buf[i])
+            with torch.no_grad():
+                y = double_dqn_targets(
+                    torch.as_tensor(rew_buf[i]), torch.as_tensor(term_buf[i]), torch.full((32,), 0.99), q(nx), q_t(nx)
+                )
+            qa = q(o).gather(1, torch.as_tensor(act_buf[i]).unsqueeze(1)).squeeze(1)
+            loss = F.huber_loss(qa, y)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(q.parameters(), 10.0)
+            opt.step()
+    env.close()
+    return steps / (time.perf_counter() - t0)
+
+
+def seeklib_loop(env_id: str, steps: int, warmup: int, num_envs: int, seed: int = 0) -> tuple[float, float]:
+    """``train_d3qn`` itself: steps/s over ``steps`` after ``warmup`` (bf16, PER, n-step, vector env)."""
+    from seeklib.agents.d3qn import train_d3qn
+
+    common = dict(
+        num_envs=num_envs,
+        buffer_size=max(20_000, 2 * (warmup + steps)),
+        learning_starts=200,
+        eps_decay_steps=1_000,
+        eval_every=0,
+        eval_episodes=0,
+        progress=False,
+        seed=seed,
+    )
+    out = train_d3qn(env_id, warmup, None, **common)
+    agent = out["agent"]
+    t0 = time.perf_counter()
+    out2 = train_d3qn(env_id, steps, None, agent=agent, **{**common, "learning_starts": 0})
+    return steps / (time.perf_counter() - t0), out2["agent"].updates - out["agent"].updates
+
+
+def _one_update(q, q_t, opt, o, a, bf16: bool) -> None:
+    from seeklib.device import autocast_context
+
+    with autocast_context(torch.device("cpu"), bf16):
+        qa = q(o).float().gather(1, a).squeeze(1)
+        with torch.no_grad():
+            y = q_t(o).float().max(1).values + q(o).float().mean(1)
+    loss = F.huber_loss(qa, y)
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+
+
+def update_times(repeats: int = 20) -> dict[str, float]:
+    """ms per update (forward online + target, backward, Adam) at batch 32, per precision/layout."""
+    from seeklib.nets.atari import DuelingQNetwork
+
+    out = {}
+    for name, cl, bf16 in (
+        ("fp32", False, False),
+        ("fp32 channels-last", True, False),
+        ("bf16 channels-last", True, True),
+    ):
+        torch.manual_seed(0)
+        q, q_t = DuelingQNetwork(6), DuelingQNetwork(6)
+        q.torso.channels_last = q_t.torso.channels_last = cl
+        if cl:
+            q, q_t = q.to(memory_format=torch.channels_last), q_t.to(memory_format=torch.channels_last)
+        opt = torch.optim.Adam(q.parameters(), lr=1e-4)
+        o = torch.randint(0, 256, (32, 4, 84, 84), dtype=torch.uint8)
+        a = torch.randint(0, 6, (32, 1))
+
+        for _ in range(3):
+            _one_update(q, q_t, opt, o, a, bf16)
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            _one_update(q, q_t, opt, o, a, bf16)
+        out[name] = (time.perf_counter() - t0) / repeats * 1000
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="PongNoFrameskip-v4")
+    p.add_argument("--steps", type=int, default=4_000, help="timed agent steps per loop")
+    p.add_argument("--warmup", type=int, default=1_000, help="agent steps before timing (buffer fill)")
+    p.add_argument("--num_envs", type=int, default=4)
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
+    print(
+        f"torch {torch.__version__}, {args.threads} thread(s), env {args.env}, {args.steps} timed steps, "
+        f"os.getloadavg()={os.getloadavg()[0]:.2f} (other load skews absolute numbers, not who wins)"
+    )
+    ut = update_times()
+    print("update time per batch of 32 (ms):  " + ",  ".join(f"{k}: {v:.1f}" for k, v in ut.items()))
+    plain = plain_fp32_loop(args.env, args.steps, args.warmup)
+    ours, updates = seeklib_loop(args.env, args.steps, args.warmup, args.num_envs)
+    print(
+        f"whole training loop, agent steps/s:  plain fp32 DQN loop {plain:.1f}  |  seeklib train_d3qn "
+        f"{ours:.1f}  ({updates} updates)  ->  {ours / plain:.2f}x"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,523 @@
+"""D3QN: Dueling Double DQN with prioritized replay on Atari (seed 004, section 3.1), fast on a CPU.
+
+The four ingredients, each switchable for ablations (``D3QNConfig.double / dueling / prioritized``):
+
+* DQN (Mnih et al. 2015): minimise Huber(Q(s, a) - y) with y = r + gamma (1 - terminated) max_a' Q'(s', a').
+* Double DQN (van Hasselt et al. 2016): the online net selects, the target net evaluates,
+  y = r + gamma (1 - terminated) Q'(s', argmax_a' Q(s', a')).
+* Dueling (Wang et al. 2016): Q = V + (A - mean_a A)  (``seeklib.nets.atari.dueling_aggregate``).
+* Prioritized replay (Schaul et al. 2016): P(i) ~ p_i^alpha, loss weighted by w_i = (N P(i))^-beta / max w.
+
+Departures from the seed, each stated in notebook 05 with its reason: n-step returns (``n_step``, y uses
+the m-step return and gamma^m), Adam's epsilon 1.5e-4 (Hessel et al. 2018), and a "modern" epsilon schedule
+(linear 1 -> 0.01 over 100k steps) next to the seed's "learning mode" (epsilon = 1 for 50k steps, then a
+linear decrease to the floor 0.1), selectable by ``eps_schedule``.
+
+Speed: bf16 autocast + channels-last convolutions (``bf16``), a frame buffer that stores each frame once and
+samples with a vectorised sum tree, and ``train_d3qn`` -- a training loop over ale-py's C++ vector env that
+acts for ``num_envs`` games with one batched forward pass.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm.auto import tqdm
+
+from seeklib.agents.base import CheckpointMixin
+from seeklib.buffers.frame_buffer import FrameReplayBuffer, PrioritizedFrameReplayBuffer
+from seeklib.device import autocast_context, resolve_device
+from seeklib.nets.atari import DuelingQNetwork
+from seeklib.targets import hard_update
+
+EPS_SCHEDULES = ("modern", "seed")
+SEED_EPS_HOLD_STEPS = 50_000  # seed 004, modification 3: epsilon = 1 for the first 50,000 steps
+SEED_EPS_FLOOR = 0.1  # ... then decreasing step by step, never below 0.1
+
+
+@dataclass
+class D3QNConfig:
+    """Hyper-parameters of D3QN. Steps are agent steps (1 agent step = 4 emulator frames)."""
+
+    gamma: float = 0.99  # discount factor, [0, 1)
+    lr: float = 1e-4  # Adam learning rate (seed 004: 1e-4)
+    adam_eps: float = 1.5e-4  # Adam epsilon (Rainbow's value; torch's 1e-8 is unstable with rare large grads)
+    batch_size: int = 32  # transitions per update (seed 004: 32)
+    buffer_size: int = 100_000  # replay capacity in frames (~transitions); 1M takes 7.1 GB
+    learning_starts: int = 20_000  # agent steps of pure exploration before the first update
+    train_freq: int = 4  # agent steps per gradient update (replay ratio 1/train_freq)
+    target_period: int = 2_000  # gradient updates between hard copies online -> target
+    n_step: int = 3  # n of the n-step return (1 = the seed's one-step target)
+    double: bool = True  # Double DQN target (online net selects, target net evaluates)
+    dueling: bool = True  # dueling head Q = V + A - mean A; False = the Nature-DQN head
+    prioritized: bool = True  # proportional prioritized replay; False = uniform replay
+    alpha: float = 0.5  # PER prioritisation exponent, [0, 1]
+    beta0: float = 0.4  # PER initial importance-sampling exponent, annealed to 1
+    beta_steps: int = 125_000  # gradient updates over which beta reaches 1
+    per_eps: float = 1e-6  # PER: p = |delta| + per_eps
+    huber_delta: float = 1.0  # Huber loss threshold (in reward units, rewards clipped to [-1, 1])
+    max_grad_norm: float = 10.0  # gradient clipping by global norm
+    eps_schedule: str = "modern"  # "modern" (linear to eps_end) | "seed" (hold 1.0 for 50k, then to 0.1)
+    eps_end: float = 0.01  # "modern": final epsilon
+    eps_decay_steps: int = 100_000  # agent steps of the linear decrease (both schedules)
+    hidden: int = 512  # width of each dueling stream's hidden layer
+    bf16: bool = True  # bf16 autocast + channels-last convolutions (about 2x faster updates on AMX CPUs)
+    num_envs: int = 4  # games stepped together by train_d3qn (one batched forward pass to act)
+
+    def __post_init__(self):
+        if self.eps_schedule not in EPS_SCHEDULES:
+            raise ValueError(f"unknown eps_schedule {self.eps_schedule!r}; valid: {', '.join(EPS_SCHEDULES)}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
+        for name in ("batch_size", "train_freq", "target_period", "n_step", "num_envs", "eps_decay_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.buffer_size < 4 * (4 + self.n_step) * self.num_envs:
+            raise ValueError(f"buffer_size {self.buffer_size} is too small for num_envs={self.num_envs}")
+
+
+def epsilon_at(step: int, cfg: D3QNConfig) -> float:
+    """Exploration rate after ``step`` agent steps.
+
+    modern: 1 -> ``eps_end`` linearly over ``eps_decay_steps``, then constant.
+    seed:   1 for the first 50,000 steps, then 1 -> 0.1 linearly over ``eps_decay_steps``, then 0.1.
+    """
+    if cfg.eps_schedule == "seed":
+        hold, floor = SEED_EPS_HOLD_STEPS, SEED_EPS_FLOOR
+    else:
+        hold, floor = 0, cfg.eps_end
+    frac = min(1.0, max(0, step - hold) / cfg.eps_decay_steps)
+    return 1.0 + frac * (floor - 1.0)
+
+
+def double_dqn_targets(
+    rewards: torch.Tensor,
+    terminated: torch.Tensor,
+    discounts: torch.Tensor,
+    q_next_online: torch.Tensor,
+    q_next_target: torch.Tensor,
+    double: bool = True,
+) -> torch.Tensor:
+    """y = R + gamma^m (1 - terminated) Q'(s', a*), all ``(B,)``; ``q_next_*`` are ``(B, A)``.
+
+    a* = argmax_a Q(s', a) (online net) when ``double``, else argmax_a Q'(s', a) (plain DQN's max).
+    A truncated transition is not terminal: it bootstraps like any other (``terminated`` is 0 there).
+    """
+    chooser = q_next_online if double else q_next_target
+    a_star = chooser.argmax(dim=1, keepdim=True)
+    q_next = q_next_target.gather(1, a_star).squeeze(1)
+    return rewards + discounts * (1.0 - terminated) * q_next
+
+
+def weighted_huber(q: torch.Tensor, y: torch.Tensor, weights: torch.Tensor, delta: float = 1.0) -> torch.Tensor:
+    """mean_i w_i * Huber_delta(q_i - y_i); Huber is quadratic for |x| <= delta and linear beyond."""
+    return (weights * F.huber_loss(q, y, reduction="none", delta=delta)).mean()
+
+
+class D3QNAgent(CheckpointMixin):
+    """Dueling Double DQN with (prioritized) frame replay; the agent protocol of CONTRIBUTING.md.
+
+    Args:
+        obs_space: ``Box(0, 255, (4, 84, 84), uint8)`` (``seeklib.envs.make_env`` on an ALE id).
+        action_space: ``Discrete(n)``.
+        config: ``D3QNConfig``; ``None`` takes the defaults.
+        device: ``"auto" | "cpu" | "cuda"``.
+        seed: seeds the networks' initialisation, exploration and replay sampling.
+    """
+
+    algo = "d3qn"
+
+    @staticmethod
+    def default_config() -> D3QNConfig:
+        return D3QNConfig()
+
+    def __init__(
+        self,
+        obs_space: gym.Space,
+        action_space: gym.Space,
+        config: D3QNConfig | None = None,
+        device: str = "auto",
+        seed: int = 0,
+    ):
+        if not isinstance(action_space, gym.spaces.Discrete):
+            raise ValueError(f"D3QN needs a Discrete action space, got {action_space}; use td3/ddpg for Box")
+        if not (
+            isinstance(obs_space, gym.spaces.Box) and obs_space.dtype == np.uint8 and obs_space.shape[1:] == (84, 84)
+        ):
+            raise ValueError(
+                f"D3QN needs uint8 frame stacks of shape (C, 84, 84), got {obs_space}; build the env "
+                "with seeklib.envs.make_env on an ALE id such as PongNoFrameskip-v4"
+            )
+        self.obs_space, self.action_space = obs_space, action_space
+        self.config = config if config is not None else D3QNConfig()
+        self.device = resolve_device(device)
+        self.n_actions = int(action_space.n)
+        self.seed = int(seed)
+        torch.manual_seed(seed)
+        cfg = self.config
+        self.q = DuelingQNetwork(self.n_actions, cfg.hidden, cfg.dueling, obs_space.shape[0]).to(self.device)
+        self.q.torso.channels_last = cfg.bf16
+        if cfg.bf16:
+            self.q = self.q.to(memory_format=torch.channels_last)
+        self.q_target = copy.deepcopy(self.q).requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
+        self.rng = np.random.default_rng(seed)
+        self.replay: FrameReplayBuffer | None = None
+        self.env_steps = 0  # transitions observed (drives epsilon)
+        self.updates = 0  # gradient steps taken (drives the target copy and PER's beta)
+
+    # ------------------------------------------------------------------ acting
+    def make_replay(self, n_envs: int = 1) -> FrameReplayBuffer:
+        """(Re)create the replay buffer with ``n_envs`` streams; ``observe`` makes a 1-stream one lazily."""
+        cfg = self.config
+        if cfg.prioritized:
+            self.replay = PrioritizedFrameReplayBuffer(
+                cfg.buffer_size,
+                n_envs,
+                cfg.n_step,
+                cfg.gamma,
+                cfg.alpha,
+                cfg.beta0,
+                cfg.beta_steps,
+                cfg.per_eps,
+                seed=self.seed,
+            )
+        else:
+            self.replay = FrameReplayBuffer(cfg.buffer_size, n_envs, cfg.n_step, cfg.gamma, seed=self.seed)
+        return self.replay
+
+    @property
+    def epsilon(self) -> float:
+        return epsilon_at(self.env_steps, self.config)
+
+    @torch.no_grad()
+    def q_values(self, obs) -> np.ndarray:
+        """Q(s, .) as float32 ``(B, A)`` for uint8 observations ``(B, 4, 84, 84)`` (or one ``(4, 84, 84)``)."""
+        x = torch.as_tensor(np.asarray(obs), device=self.device)
+        if x.dim() == 3:
+            x = x.unsqueeze(0)
+        with autocast_context(self.device, self.config.bf16):
+            return self.q(x).float().cpu().numpy()
+
+    def act_batch(self, obs, explore: bool = True) -> np.ndarray:
+        """epsilon-greedy actions ``(B,)`` int64 for a batch of observations (one forward pass)."""
+        greedy = self.q_values(obs).argmax(axis=1)
+        if not explore:
+            return greedy
+        random = self.rng.random(len(greedy)) < self.epsilon
+        return np.where(random, self.rng.integers(0, self.n_actions, size=len(greedy)), greedy)
+
+    def act(self, obs, explore: bool = True) -> int:
+        """One action for one observation ``(4, 84, 84)``; greedy when ``explore=False``."""
+        if explore and self.rng.random() < self.epsilon:
+            return int(self.rng.integers(self.n_actions))
+        return int(self.q_values(obs)[0].argmax())
+
+    def observe(self, obs, action, reward, next_obs, terminated, truncated) -> None:
+        """Store one transition (reward as given: the train env already clips it)."""
+        if self.replay is None:
+            self.make_replay(1)
+        self.replay.add(obs, action, reward, next_obs, terminated, truncated)
+        self.env_steps += 1
+
+    def observe_batch(self, obs, actions, rewards, next_obs, terminated, truncated) -> None:
+        """One transition per stream of a vector env (arrays with leading dimension ``num_envs``)."""
+        if self.replay is None:
+            self.make_replay(len(actions))
+        self.replay.add_batch(obs, actions, rewards, next_obs, terminated, truncated)
+        self.env_steps += len(actions)
+
+    def on_episode_end(self) -> None:
+        pass
+
+    # ------------------------------------------------------------------ learning
+    def ready(self, step: int) -> bool:
+        """True once ``learning_starts`` steps have passed and the buffer can fill a few batches."""
+        min_fill = min(self.config.learning_starts, 5_000)
+        return (
+            step >= self.config.learning_starts
+            and self.replay is not None
+            and len(self.replay) >= max(self.config.batch_size, min_fill)
+        )
+
+    def update(self, step: int) -> dict[str, float] | None:
+        """Called once per agent step by ``seeklib.train.train``: learn every ``train_freq`` steps."""
+        if step % self.config.train_freq != 0 or not self.ready(step):
+            return None
+        return self.learn()
+
+    def learn(self) -> dict[str, float]:
+        """One gradient step on a sampled batch (the whole update; equations in the module docstring)."""
+        cfg = self.config
+        b = self.replay.sample(cfg.batch_size).to_torch(self.device)
+        with autocast_context(self.device, cfg.bf16):
+            q_all = self.q(b.obs)
+            with torch.no_grad():
+                q_next_target = self.q_target(b.next_obs).float()
+                q_next_online = self.q(b.next_obs).float() if cfg.double else q_next_target
+        q = q_all.float().gather(1, b.actions.long().unsqueeze(1)).squeeze(1)
+        y = double_dqn_targets(b.rewards, b.terminated, b.discounts, q_next_online, q_next_target, cfg.double)
+        loss = weighted_huber(q, y, b.weights, cfg.huber_delta)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.q.parameters(), cfg.max_grad_norm)
+        self.optimizer.step()
+        td = (y - q).detach()
+        if self.replay.prioritized:
+            self.replay.update_priorities(b.indices, td)
+        self.updates += 1
+        if self.updates % cfg.target_period == 0:
+            hard_update(self.q_target, self.q)
+        return {
+            "loss/q": float(loss.detach()),
+            "q/mean": float(q.detach().mean()),
+            "td/abs_mean": float(td.abs().mean()),
+            "grad_norm": float(grad_norm),
+            "epsilon": self.epsilon,
+        }
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        """Nets, optimiser and counters (not the replay buffer: 100k frames are 0.7 GB; a resume refills it)."""
+        return {
+            "q": self.q.state_dict(),
+            "q_target": self.q_target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "env_steps": self.env_steps,
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.q.load_state_dict(state["q"])
+        self.q_target.load_state_dict(state["q_target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.env_steps, self.updates = int(state["env_steps"]), int(state["updates"])
+
+
+# ---------------------------------------------------------------------- the vectorised training loop
+def evaluate_atari(
+    agent: D3QNAgent, env_id: str, episodes: int = 10, seed: int = 1_000_000, max_steps: int = 27_000
+) -> dict[str, float]:
+    """Real game score of ``agent`` (greedy) over ``episodes`` full games, all played at once.
+
+    Each game runs in its own copy of the evaluation variant (no reward clipping, no life-loss episodes, FIRE
+    after a lost life); reset seeds ``seed .. seed + episodes - 1``; at most ``max_steps`` agent steps each
+    (27,000 = the 108,000-frame cap).
+    """
+    from seeklib.envs.atari import fire_action_index, make_atari_vector
+
+    venv = make_atari_vector(env_id, episodes, train=False, autoreset_mode="SameStep")
+    try:
+        fire = fire_action_index(venv)
+        obs, info = venv.reset(seed=seed)
+        lives = info["lives"].copy()
+        returns = np.zeros(episodes)
+        lengths = np.zeros(episodes, np.int64)
+        running = np.ones(episodes, bool)
+        force_fire = np.zeros(episodes, bool)
+        for _ in range(max_steps):
+            actions = agent.act_batch(obs, explore=False)
+            if fire is not None:
+                actions = np.where(force_fire, fire, actions)
+            obs, r, te, tr, info = venv.step(actions.astype(np.int32))
+            returns += np.where(running, r, 0.0)
+            lengths += running
+            force_fire = info["lives"] < lives
+            lives = info["lives"].copy()
+            running &= ~(te | tr)
+            if not running.any():
+                break
+    finally:
+        venv.close()
+    return {
+        "eval_return_mean": float(returns.mean()),
+        "eval_return_std": float(returns.std()),
+        "eval_length_mean": float(lengths.mean()),
+    }
+
+
+def train_d3qn(
+    env_id: str,
+    total_steps: int,
+    run_dir: str | Path | None = None,
+    *,
+    seed: int = 0,
+    config: D3QNConfig | None = None,
+    device: str = "auto",
+    eval_every: int = 50_000,
+    eval_episodes: int = 10,
+    resume: bool = False,
+    log_every: int = 1_000,
+    progress: bool = True,
+    agent: D3QNAgent | None = None,
+    **overrides,
+) -> dict[str, Any]:
+    """Train D3QN on an ALE game with ``config.num_envs`` games stepped together; what the CLI runs.
+
+    Args:
+        env_id: any ALE id (``PongNoFrameskip-v4``, ``BreakoutNoFrameskip-v4``, ...).
+        total_steps: agent steps in all, summed over the games (x4 for emulator frames).
+        run_dir: gets ``config.json``, ``progress.csv``, ``eval.csv`` and ``checkpoint.pt``; ``None``: nothing.
+        seed: seeds torch/numpy, the networks and the games' resets.
+        config: ``D3QNConfig``; ``overrides`` (field=value) replace its fields, unknown names fail clearly.
+        eval_every: agent steps between evaluations of ``eval_episodes`` full games (0: only at the end).
+        resume: continue from ``run_dir/checkpoint.pt`` (nets, optimiser, counters; the buffer is refilled).
+        log_every: agent steps between rows of averaged losses.
+        agent: continue training this agent instead of building one.
+
+    Returns:
+        ``{"agent", "run_dir", "step", "episodes", "wall_time_s", "steps_per_s", "last_eval", "returns"}``
+        where ``returns`` holds ``(step, real game score)`` of each finished training game.
+    """
+    from seeklib.agents.base import config_from_overrides
+    from seeklib.checkpoint import load_checkpoint, save_checkpoint
+    from seeklib.envs.atari import fire_action_index, make_atari_vector
+    from seeklib.logger import RunLogger
+
+    if total_steps < 1:
+        raise ValueError(f"total_steps must be >= 1, got {total_steps}")
+    if config is None:
+        config = config_from_overrides(D3QNConfig, overrides)
+    elif overrides:
+        config = dataclasses.replace(config, **overrides)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    n = config.num_envs
+    venv = make_atari_vector(env_id, n, train=True, seed=seed, autoreset_mode="SameStep")
+    obs_space = gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
+    if agent is None:
+        agent = D3QNAgent(obs_space, venv.single_action_space, config, device=device, seed=seed)
+    config = agent.config
+    agent.make_replay(n)
+    run_dir = Path(run_dir) if run_dir is not None else None
+    step, episodes = 0, 0
+    logger = None
+    if run_dir is not None:
+        ckpt = run_dir / "checkpoint.pt"
+        if resume and ckpt.exists():
+            payload = load_checkpoint(ckpt)
+            agent.load_state_dict(payload["state"])
+            step, episodes = int(payload["train"]["step"]), int(payload["train"]["episodes"])
+        run_config = {
+            "algo": "d3qn",
+            "env_id": env_id,
+            "total_steps": total_steps,
+            "seed": seed,
+            "eval_every": eval_every,
+            "eval_episodes": eval_episodes,
+            "loop": "train_d3qn",
+            "agent": json.loads(json.dumps(dataclasses.asdict(config))),
+        }
+        logger = RunLogger(run_dir, run_config, resume=resume)
+        if resume:
+            logger.truncate_after(step)
+    # a resumed run refills the buffer for learning_starts steps before it learns again
+    learn_from = step + config.learning_starts if step else config.learning_starts
+
+    def checkpoint() -> None:
+        if run_dir is not None:
+            payload = agent.checkpoint()
+            payload["train"] = {"step": step, "episodes": episodes, "seed": seed, "env_id": env_id}
+            save_checkpoint(run_dir / "checkpoint.pt", payload)
+
+    fire = fire_action_index(venv)
+    obs, info = venv.reset(seed=seed + 104_729 * episodes)
+    lives = info["lives"].copy()
+    force_fire = np.zeros(n, bool)
+    ep_ret, ep_len = np.zeros(n), np.zeros(n, np.int64)
+    returns: list[tuple[int, float]] = []
+    loss_sums: dict[str, float] = {}
+    loss_count, credit = 0, 0.0
+    last_eval: dict[str, float] = {}
+    next_eval = (step // eval_every + 1) * eval_every if eval_every else math.inf
+    next_log = (step // log_every + 1) * log_every
+    start, start_step = time.time(), step
+    bar = tqdm(
+        total=total_steps,
+        initial=step,
+        desc=f"d3qn {env_id}",
+        disable=not progress,
+        dynamic_ncols=True,
+        mininterval=2.0,
+    )
+    try:
+        while step < total_steps:
+            actions = agent.act_batch(obs, explore=True)
+            if fire is not None:  # after a lost life, serve the ball (what FireResetEnv does after reset)
+                actions = np.where(force_fire, fire, actions)
+            next_obs, raw, te, tr, info = venv.step(actions.astype(np.int32))
+            new_lives = info["lives"]
+            life_lost = new_lives < lives
+            game_over = tr | (te & ~life_lost)  # the C++ env reset these games already (SameStep)
+            real_next = next_obs
+            if game_over.any():
+                real_next = next_obs.copy()
+                real_next[game_over] = np.asarray(info["final_obs"])[game_over]
+            # Learning sees clipped rewards and life loss as terminal; a real game over is terminal too.
+            agent.observe_batch(obs, actions, np.sign(raw).astype(np.float32), real_next, te, tr & ~te)
+            ep_ret += raw
+            ep_len += 1
+            step += n
+            for i in np.flatnonzero(game_over):
+                episodes += 1
+                returns.append((step, float(ep_ret[i])))
+                if logger:
+                    logger.log_progress(step, episode_return=float(ep_ret[i]), episode_length=int(ep_len[i]))
+                ep_ret[i], ep_len[i] = 0.0, 0
+            force_fire = life_lost & ~game_over
+            lives = new_lives.copy()
+            obs = next_obs
+            if step >= learn_from and agent.ready(step):
+                credit += n / config.train_freq
+                while credit >= 1.0:
+                    credit -= 1.0
+                    for k, v in agent.learn().items():
+                        loss_sums[k] = loss_sums.get(k, 0.0) + v
+                    loss_count += 1
+            bar.update(n)
+            if step >= next_log or step >= total_steps:
+                next_log += log_every
+                if loss_count and logger:
+                    logger.log_progress(step, **{k: v / loss_count for k, v in loss_sums.items()})
+                if returns:
+                    recent = [r for _, r in returns[-10:]]
+                    bar.set_postfix(
+                        ret10=f"{np.mean(recent):.1f}",
+                        eps=f"{agent.epsilon:.2f}",
+                        **({"eval": f"{last_eval['eval_return_mean']:.1f}"} if last_eval else {}),
+                    )
+                loss_sums, loss_count = {}, 0
+            if step >= next_eval or step >= total_steps:
+                next_eval += eval_every if eval_every else 0
+                if eval_episodes:
+                    last_eval = evaluate_atari(agent, env_id, eval_episodes)
+                    if logger:
+                        logger.log_eval(step, **last_eval)
+                checkpoint()
+    finally:
+        bar.close()
+        venv.close()
+        if logger:
+            logger.close()
+    wall = time.time() - start
+    return {
+        "agent": agent,
+        "run_dir": str(run_dir) if run_dir else None,
+        "step": step,
+        "episodes": episodes,
+        "wall_time_s": wall,
+        "steps_per_s": (step - start_step) / max(wall, 1e-9),
+        "last_eval": last_eval,
+        "returns": returns,
+    }

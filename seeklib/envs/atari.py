@@ -1,0 +1,201 @@
+"""Atari with the standard DQN preprocessing (Mnih et al. 2015; Machado et al. 2018), built on ale-py.
+
+ale-py 0.12 ships the preprocessing in C++ (``ale_py.vector_env.AtariVectorEnv``): no-op starts, frame
+skip 4 with a max over the last two frames, 84x84 grayscale, a 4-frame stack, FIRE on reset, reward
+clipping and life-loss signals. seeklib uses it for both variants, for two reasons: it needs no OpenCV
+(gymnasium's ``AtariPreprocessing`` imports ``cv2``, which seeklib does not depend on), and it is the
+same code path as the vectorised training loop of ``seeklib.agents.d3qn``, so what the agent sees when
+it trains is byte-for-byte what it sees when it is evaluated.
+
+| variant        | ``train=True``                               | ``train=False`` (evaluation)            |
+|----------------|-----------------------------------------------|------------------------------------------|
+| observation    | ``uint8 (4, 84, 84)``, newest frame last      | the same                                 |
+| no-op starts   | up to 30 no-ops after every reset             | the same                                 |
+| frame skip     | 4, max-pool of the last 2 frames              | the same                                 |
+| reward         | clipped to [-1, 1] (``sign`` for Atari)       | the real game score                      |
+| episode end    | every life loss (``terminated``)              | game over only                           |
+| FIRE           | after reset and after each life loss          | the same (greedy agents never stall)     |
+| time limit     | 108,000 frames (``truncated``)                | the same                                 |
+
+Life loss "as episode end" follows DeepMind's ``EpisodicLifeEnv``: the learning target stops bootstrapping
+at a lost life (``terminated=True``), but the game goes on -- the next ``reset()`` is a *soft* reset that
+continues the same game, so the agent also sees the later stages (e.g. Breakout's wall with a hole in it).
+Only a real game over (or the time limit) restarts the emulator. ``info["lives"]``, ``info["game_over"]``
+and ``info["raw_reward"]`` (the unclipped score of the step) are always present.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+MAX_EPISODE_FRAMES = 108_000  # 30 minutes of play at 60 Hz, the usual cap (Machado et al. 2018)
+FIRE_ACTION_VALUE = 1  # ale_py.Action.FIRE
+
+
+def atari_game(env_id: str) -> tuple[str, float]:
+    """The ROM name and sticky-action probability of an ALE id (``PongNoFrameskip-v4`` -> ``("pong", 0.0)``)."""
+    from seeklib.envs import check_env_id
+
+    check_env_id(env_id)
+    spec = gym.spec(env_id)
+    if "ale_py" not in str(spec.entry_point):
+        raise ValueError(f"{env_id!r} is not an ALE environment; valid: any ALE id such as PongNoFrameskip-v4")
+    game = spec.kwargs.get("game")
+    if game is None:
+        raise ValueError(f"{env_id!r} names no ALE game in its spec")
+    return str(game), float(spec.kwargs.get("repeat_action_probability", 0.0))
+
+
+def make_atari_vector(
+    env_id: str,
+    num_envs: int,
+    *,
+    train: bool,
+    seed: int | None = None,
+    num_threads: int = 1,
+    autoreset_mode: str = "SameStep",
+):
+    """``num_envs`` copies of ``env_id`` in one C++ ``AtariVectorEnv`` (the fast path for acting).
+
+    Rewards are *not* clipped here (``reward_clipping=False``): the training loop clips them itself so it can
+    log the real score too. ``train=True`` reports life losses as ``terminated`` without resetting the game.
+    With ``autoreset_mode="SameStep"`` a finished game returns the first observation of the next game and
+    puts the last one in ``info["final_obs"]``.
+    """
+    from ale_py.vector_env import AtariVectorEnv
+
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    game, sticky = atari_game(env_id)
+    venv = AtariVectorEnv(
+        game,
+        num_envs,
+        num_threads=num_threads,
+        max_num_frames_per_episode=MAX_EPISODE_FRAMES,
+        repeat_action_probability=sticky,
+        autoreset_mode=autoreset_mode,
+        img_height=84,
+        img_width=84,
+        grayscale=True,
+        stack_num=4,
+        frameskip=4,
+        maxpool=True,
+        noop_max=30,
+        episodic_life=False,
+        life_loss_info=train,
+        reward_clipping=False,
+        use_fire_reset=True,
+    )
+    if seed is not None:
+        venv.action_space.seed(seed)
+    return venv
+
+
+def fire_action_index(venv) -> int | None:
+    """Index of FIRE in the game's minimal action set, or ``None`` if the game has no FIRE."""
+    for i, a in enumerate(venv.ale.get_action_set()):
+        if int(getattr(a, "value", a)) == FIRE_ACTION_VALUE:
+            return i
+    return None
+
+
+class AtariEnv(gym.Env):
+    """One preprocessed Atari game as a plain ``gymnasium.Env`` (see the module docstring for the variants).
+
+    Observation: ``Box(0, 255, (4, 84, 84), uint8)``; action: ``Discrete(n)`` over the game's minimal set.
+    """
+
+    metadata = {"render_modes": ["rgb_array"]}
+
+    def __init__(self, env_id: str, train: bool, render_mode: str | None = None):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.env_id, self.train, self.render_mode = env_id, bool(train), render_mode
+        self.venv = make_atari_vector(env_id, 1, train=train, autoreset_mode="NextStep")
+        self.observation_space = spaces.Box(0, 255, (4, 84, 84), np.uint8)
+        self.action_space = spaces.Discrete(int(self.venv.single_action_space.n))
+        self.fire = fire_action_index(self.venv)
+        self._obs: np.ndarray | None = None
+        self._lives = 0
+        self._game_over = True
+
+    def _info(self, info: dict, raw_reward: float = 0.0) -> dict[str, Any]:
+        return {
+            "lives": int(info["lives"][0]),
+            "game_over": self._game_over,
+            "raw_reward": float(raw_reward),
+            "episode_frame_number": int(info["episode_frame_number"][0]),
+        }
+
+    def _step1(self, action: int):
+        obs, r, te, tr, info = self.venv.step(np.array([action], np.int64))
+        return obs[0], float(r[0]), bool(te[0]), bool(tr[0]), info
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None or self._game_over:
+            obs, info = self.venv.reset(seed=seed)
+            self._obs, self._game_over = obs[0], False
+            self._lives = int(info["lives"][0])
+            return self._obs.copy(), self._info(info)
+        # Soft reset after a life loss (train variant): the game goes on; press FIRE to serve the ball.
+        raw = 0.0
+        info = {"lives": np.array([self._lives]), "episode_frame_number": np.array([0])}
+        if self.fire is not None:
+            obs, raw, te, tr, info = self._step1(self.fire)
+            self._obs = obs
+            self._lives = int(info["lives"][0])
+            if (te and self._lives == 0) or tr:  # the FIRE step itself ended the game: start a new one
+                self._game_over = True
+                return self.reset()
+        return self._obs.copy(), self._info(info, raw)
+
+    def step(self, action):
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.action_space.contains(int(action)):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        obs, raw, te, tr, info = self._step1(int(action))
+        lives = int(info["lives"][0])
+        life_lost = lives < self._lives
+        self._lives = lives
+        terminated = te
+        if not self.train:
+            # Evaluation: the episode is the whole game. ALE sets terminated only at game over here;
+            # after a lost life press FIRE so a greedy policy cannot stall until the time limit.
+            if life_lost and not te and not tr and self.fire is not None:
+                obs, raw2, te, tr, info = self._step1(self.fire)
+                raw += raw2
+                self._lives = int(info["lives"][0])
+                terminated = te
+            self._game_over = terminated or tr
+        else:
+            self._game_over = (te and (lives == 0 or not life_lost)) or tr
+        self._obs = obs
+        reward = raw if not self.train else float(np.sign(raw))
+        return obs.copy(), reward, terminated, tr, self._info(info, raw)
+
+    def render(self):
+        """The agent's own view: the newest 84x84 frame as an RGB ``uint8 (84, 84, 3)`` image."""
+        if self.render_mode != "rgb_array" or self._obs is None:
+            return None
+        return np.repeat(self._obs[-1][..., None], 3, axis=-1)
+
+    def close(self):
+        self.venv.close()
+
+
+def make_atari(env_id: str, *, train: bool, **kwargs) -> AtariEnv:
+    """The preprocessed game ``env_id`` (any ALE id); ``train`` picks the variant (module docstring).
+
+    Extra ``kwargs``: ``render_mode`` (None or ``"rgb_array"``). Anything else fails with the valid names.
+    """
+    valid = {"render_mode"}
+    unknown = sorted(set(kwargs) - valid)
+    if unknown:
+        raise ValueError(f"unknown make_atari option(s) {', '.join(unknown)}; valid: {', '.join(sorted(valid))}")
+    return AtariEnv(env_id, train=train, **kwargs)

@@ -1,0 +1,155 @@
+"""The frame-storing replay buffer returns exactly what a naive buffer of full stacks would."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from seeklib.buffers.frame_buffer import (
+    FrameReplayBuffer,
+    PrioritizedFrameReplayBuffer,
+    frame_buffer_bytes,
+)
+
+H = W = 6  # tiny frames keep the test fast; the logic does not depend on the size
+
+
+def synthetic_streams(n_envs: int, steps: int, seed: int):
+    """Frame-stacked episodes with terminal life losses that continue, game overs, truncations, resets.
+
+    Yields per step the arrays ``obs, actions, rewards, next_obs, terminated, truncated`` (leading dim n_envs).
+    Resets pad the first stack with zeros (as ale-py does) or repeat the first frame (as gymnasium does).
+    """
+    rng = np.random.default_rng(seed)
+
+    def new_stack():
+        f = rng.integers(0, 256, (H, W), dtype=np.uint8)
+        if rng.random() < 0.5:
+            return np.stack([np.zeros_like(f)] * 3 + [f])
+        return np.stack([f] * 4)
+
+    obs = np.stack([new_stack() for _ in range(n_envs)])
+    for _ in range(steps):
+        actions = rng.integers(0, 6, n_envs)
+        rewards = rng.integers(-1, 2, n_envs).astype(np.float32)
+        frames = rng.integers(0, 256, (n_envs, H, W), dtype=np.uint8)
+        next_obs = np.concatenate([obs[:, 1:], frames[:, None]], axis=1)
+        u = rng.random(n_envs)
+        terminated = u < 0.05  # life loss or game over
+        truncated = (u >= 0.05) & (u < 0.07)
+        game_over = truncated | (terminated & (rng.random(n_envs) < 0.5))  # half the terminals continue
+        yield obs, actions, rewards, next_obs, terminated, truncated
+        obs = next_obs.copy()
+        for i in np.flatnonzero(game_over):
+            obs[i] = new_stack()
+
+
+class NaiveNStep:
+    """Full stacks per transition; the n-step return computed from the episode's list of transitions."""
+
+    def __init__(self, n_step: int, gamma: float):
+        self.n, self.gamma = n_step, gamma
+        self.seq: dict[int, list] = {}  # stream -> list of transitions (obs, a, r, next, te, tr)
+
+    def add(self, s, obs, a, r, nxt, te, tr):
+        self.seq.setdefault(s, []).append((obs.copy(), int(a), float(r), nxt.copy(), bool(te), bool(tr)))
+        return len(self.seq[s]) - 1
+
+    def expected(self, s, t):
+        seq = self.seq[s]
+        obs, a = seq[t][0], seq[t][1]
+        ret, m, done = 0.0, 0, False
+        nxt = None
+        for k in range(self.n):
+            if t + k >= len(seq):
+                break
+            _, _, r, nxt_k, te, tr = seq[t + k]
+            if k > 0 and not np.array_equal(seq[t + k][0], seq[t + k - 1][3]):
+                break  # a new episode started (an abandoned one ends as truncated)
+            ret += self.gamma**k * r
+            m += 1
+            nxt = nxt_k
+            if te or tr:
+                done = te
+                break
+        return obs, a, ret, nxt, float(done), m
+
+
+@pytest.mark.parametrize("n_envs,n_step,prioritized", [(1, 1, False), (3, 3, False), (2, 3, True)])
+def test_frame_buffer_matches_naive_stacks(n_envs, n_step, prioritized):
+    gamma = 0.9
+    cls = PrioritizedFrameReplayBuffer if prioritized else FrameReplayBuffer
+    # small capacity so the rings wrap many times and overwritten stacks must be dropped
+    buf = cls(capacity=n_envs * 80, n_envs=n_envs, n_step=n_step, gamma=gamma, frame_shape=(H, W), seed=0)
+    naive = NaiveNStep(n_step, gamma)
+    slot_to = {}  # global slot -> (stream, index in naive sequence)
+    for obs, a, r, nxt, te, tr in synthetic_streams(n_envs, 600, seed=n_envs + n_step):
+        for s in range(n_envs):
+            buf.add(obs[s], a[s], r[s], nxt[s], te[s], tr[s], env_index=s)
+            t = naive.add(s, obs[s], a[s], r[s], nxt[s], te[s], tr[s])
+            slot_to[buf.last_slot] = (s, t)
+        if len(buf) >= 16:
+            batch = buf.sample(16)
+            for i, g in enumerate(batch.indices):
+                s, t = slot_to[int(g)]
+                e_obs, e_a, e_ret, e_next, e_done, e_m = naive.expected(s, t)
+                np.testing.assert_array_equal(batch.obs[i], e_obs)
+                np.testing.assert_array_equal(batch.next_obs[i], e_next)
+                assert batch.actions[i] == e_a
+                assert batch.rewards[i] == pytest.approx(e_ret, rel=1e-6, abs=1e-6)
+                assert batch.terminated[i] == e_done
+                assert batch.n_steps[i] == e_m
+                assert batch.discounts[i] == pytest.approx(gamma**e_m, rel=1e-6)
+            if prioritized:
+                buf.update_priorities(batch.indices, np.random.default_rng(0).random(16))
+
+
+def test_sampled_slots_are_only_complete_transitions():
+    buf = FrameReplayBuffer(capacity=200, n_envs=1, n_step=3, gamma=0.99, frame_shape=(H, W), seed=1)
+    stream = synthetic_streams(1, 2, seed=3)
+    obs, a, r, nxt, _, _ = next(stream)
+    buf.add(obs[0], a[0], r[0], nxt[0], False, False)
+    assert len(buf) == 0  # its 3-step window is not known yet
+    with pytest.raises(ValueError, match="no complete transition"):
+        buf.sample(4)
+    obs2, a2, r2, nxt2, _, _ = next(stream)
+    buf.add(obs2[0], a2[0], r2[0], nxt2[0], True, False)  # terminal: both windows are now complete
+    assert len(buf) == 2
+
+
+def test_bad_input_fails_clearly():
+    buf = FrameReplayBuffer(capacity=200, frame_shape=(H, W))
+    with pytest.raises(ValueError, match="uint8 arrays of shape"):
+        buf.add(np.zeros((4, H, W), np.float32), 0, 0.0, np.zeros((4, H, W), np.uint8), False, False)
+    with pytest.raises(ValueError, match="shifted by one frame"):
+        buf.add(np.zeros((4, H, W), np.uint8), 0, 0.0, np.full((4, H, W), 7, np.uint8), False, False)
+    with pytest.raises(ValueError, match="n_step must be >= 1"):
+        FrameReplayBuffer(capacity=200, n_step=0)
+
+
+def test_per_importance_weights_hand_computed():
+    """Three transitions with p^alpha = 1, 2, 5 (total 8, N = 3), beta = 0.5.
+
+    P = 1/8, 2/8, 5/8;  w = (N P)^-beta = (3/8)^-0.5, (6/8)^-0.5, (15/8)^-0.5 = 1.63299, 1.15470, 0.73030;
+    divided by the largest (1.63299): 1.0, 0.70711, 0.44721.
+    """
+    buf = PrioritizedFrameReplayBuffer(capacity=200, n_step=1, alpha=1.0, eps=0.0, frame_shape=(H, W))
+    for obs, a, r, nxt, _, _ in synthetic_streams(1, 3, seed=0):
+        buf.add(obs[0], a[0], r[0], nxt[0], False, False)
+    slots = np.flatnonzero(buf.valid)
+    assert len(slots) == 3
+    buf.update_priorities(slots, np.array([1.0, 2.0, 5.0]))
+    w = buf.importance_weights(buf.tree.leaves[slots], beta=0.5)
+    np.testing.assert_allclose(w, [1.0, 0.7071068, 0.4472136], rtol=1e-6)
+    # sampling frequencies follow P(i) = p_i / sum p
+    counts = np.zeros(3)
+    for _ in range(400):
+        b = buf.sample(8, beta=0.5)
+        counts += [(b.indices == s).sum() for s in slots]
+    np.testing.assert_allclose(counts / counts.sum(), [1 / 8, 2 / 8, 5 / 8], atol=0.03)
+
+
+def test_one_million_transitions_fit_well_under_10_gb():
+    assert frame_buffer_bytes(1_000_000) < 7.2e9
+    buf = FrameReplayBuffer(capacity=10_000)
+    assert buf.nbytes <= frame_buffer_bytes(10_000)
