@@ -5,13 +5,16 @@
     the committed ``figures/``, other profiles read ``build/figures/<P>/``) into ``build/report/report.md`` and
     ``build/report/index.html`` (figures copied beside them, so the folder reads offline). With ``--profile
     report`` it also rewrites the committed ``report/README.md``, whose figures link to ``../figures/``.
-``python -m seeklib.report check [--available]``
+``python -m seeklib.report readme [--committed]``
+    Rewrite ``report/README.md`` from ``figures/`` (``--committed``: from the figures committed at ``HEAD``).
+``python -m seeklib.report check [--available] [--committed]``
     The provenance check of the committed files. It fails when a figure the report uses is missing, has no
     sidecar ``.json``, or was made in a profile other than ``report``; when a results file
     ``figures/NN_notebook.json`` is missing, was made in another profile, or lacks a metric the report reads;
     and when ``report/README.md`` is not what the template and the committed results give. ``--available``
     checks only the lessons whose results file is committed (CI runs this while lessons are still landing);
-    without it every lesson must be there, and the check lists everything missing.
+    without it every lesson must be there, and the check lists everything missing. ``--committed`` checks
+    ``figures/`` and ``report/`` as committed at ``HEAD`` (what CI sees), not the working tree.
 
 Every metric the report reads is named once, in ``REQUIRED_METRICS`` below; the template can read no other
 (it fails at once), and each lesson's results table shows all of them. A value that no results file gives
@@ -22,12 +25,15 @@ renders as *not yet measured* and makes the full check fail. The figures a lesso
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import re
 import shutil
+import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,7 +48,7 @@ SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "ma
 # The one list of what the report reads. Lesson stem -> {metric name: how to print it}.
 # Formats: "pct" (a rate in [0, 1] printed as a percentage), "return" (an episode return), "int" (a count),
 # "seeds" (a list of seeds or their number), "num" (any other number), "table" (rows of dicts or a dict of
-# dicts, printed as a Markdown table where the template places it).
+# dicts, printed as a Markdown table where the template places it), "pct_table" (a table of rates).
 # --------------------------------------------------------------------------------------------------
 REQUIRED_METRICS: dict[str, dict[str, str]] = {
     "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct"},
@@ -58,7 +64,7 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                           "baseline_success_rate": "pct", "total_steps": "int", "image_steps": "int",
                           "eval_forests": "int",
                           # the tables that answer the seed's section 4.2, placed in the report's section 4
-                          "visits": "table", "lr_grid": "table", "optimizers": "table", "rewards": "table",
+                          "visits": "table", "lr_grid": "table", "optimizers": "pct_table", "rewards": "table",
                           "cosine_farming": "table", "ou_forms": "table", "ablation": "table"},
     "05_d3qn_atari": {"pong_eval_return": "return", "breakout_eval_return": "return", "frames": "int"},
     "06_td3_mujoco": {"hopper_eval_return": "return", "humanoid_eval_return": "return", "steps": "int",
@@ -193,8 +199,8 @@ def format_value(v: Any, kind: str = "num") -> str | None:
     """
     if v is None:
         return None
-    if kind == "table":
-        return table_markdown(v)
+    if kind in ("table", "pct_table"):
+        return table_markdown(v, pct=kind == "pct_table")
     if kind == "seeds":
         if isinstance(v, list) and v:
             return f"{len(v)} seeds ({', '.join(str(s) for s in v)})"
@@ -324,7 +330,7 @@ class ReportContext:
         res = self.results(stem)
         metrics = (res or {}).get("metrics") or {}
         required = REQUIRED_METRICS[stem]
-        rows = [f"| {name} | {self.metric(stem, name)} |" for name, kind in required.items() if kind != "table"]
+        rows = [f"| {name} | {self.metric(stem, name)} |" for name, kind in required.items() if "table" not in kind]
         nested = []
         for name, v in metrics.items():
             if name in required:
@@ -420,11 +426,17 @@ class ReportContext:
         return f"{a['value']} at {a['budget']} ({a['source']})"
 
 
-def _cell(column: str, v: Any) -> str:
-    """One table cell: rates in a ``*success*`` column as percentages, booleans as yes/no, ``—`` for none."""
+def _is_rate(name: str) -> bool:
+    name = str(name)
+    return "success" in name or name.endswith("_rate")
+
+
+def _cell(column: str, v: Any, pct: bool = False) -> str:
+    """One table cell: rates (``pct``, or a ``*success*`` / ``*_rate`` column) as percentages, booleans as
+    yes/no, ``—`` for none."""
     if isinstance(v, bool):
         return "yes" if v else "no"
-    kind = "pct" if "success" in str(column) and is_number(v) and 0 <= v <= 1 else "num"
+    kind = "pct" if (pct or _is_rate(column)) and is_number(v) and 0 <= v <= 1 else "num"
     text = format_value(v, kind)
     return "—" if text is None else text.replace("|", "\\|")
 
@@ -436,8 +448,11 @@ def is_table(v: Any) -> bool:
     return isinstance(v, dict) and bool(v) and scalar_of(v) is None
 
 
-def table_markdown(v: Any) -> str | None:
-    """A results table as Markdown: ``[{column: value}, ...]``, ``{row: value}`` or ``{row: {column: value}}``."""
+def table_markdown(v: Any, pct: bool = False) -> str | None:
+    """A results table as Markdown: ``[{column: value}, ...]``, ``{row: value}`` or ``{row: {column: value}}``.
+
+    ``pct`` prints every rate in [0, 1] as a percentage (for tables of success rates keyed by configuration).
+    """
     if not is_table(v):
         return None
     if isinstance(v, list):
@@ -445,14 +460,14 @@ def table_markdown(v: Any) -> str | None:
     elif all(isinstance(x, dict) for x in v.values()):
         rows, first = list(v.items()), ""
     else:
-        return "\n".join(["| | value |", "| --- | --- |"] + [f"| {k} | {_cell(k, x)} |" for k, x in v.items()])
+        return "\n".join(["| | value |", "| --- | --- |"] + [f"| {k} | {_cell(k, x, pct)} |" for k, x in v.items()])
     cols: list[str] = []
     for _, r in rows:
         cols += [c for c in r if c not in cols]
     head = ([first] if first is not None else []) + cols
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for key, r in rows:
-        cells = ([str(key)] if first is not None else []) + [_cell(c, r.get(c)) for c in cols]
+        cells = ([str(key)] if first is not None else []) + [_cell(c, r.get(c), pct) for c in cols]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -559,17 +574,37 @@ def build(profile: str = "report", out_dir: Path | None = None, root: Path | Non
     return written
 
 
-def readme_text(root: Path | None = None) -> str:
+def readme_text(root: Path | None = None, figures: Path | None = None) -> str:
     """What the committed ``report/README.md`` must hold: the template rendered against ``figures/``."""
     root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
-    return render(figures_dir("report", root), "../figures", root=root).markdown
+    return render(Path(figures or figures_dir("report", root)), "../figures", root=root).markdown
 
 
-def write_readme(root: Path | None = None) -> Path:
+def write_readme(root: Path | None = None, committed: bool = False) -> Path:
+    """Rewrite ``report/README.md`` from ``figures/`` (with ``committed``: from the figures of ``HEAD`` only,
+    leaving out results that a running or uncommitted notebook has just written)."""
     root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
     path = root / "report" / "README.md"
-    path.write_text(readme_text(root))
+    if committed:
+        with committed_tree(root) as head:
+            path.write_text(readme_text(root, figures=head / "figures"))
+    else:
+        path.write_text(readme_text(root))
     return path
+
+
+@contextlib.contextmanager
+def committed_tree(root: Path):
+    """A temporary copy of ``figures/`` and ``report/`` as committed at ``HEAD`` (what CI checks out)."""
+    with tempfile.TemporaryDirectory(prefix="seeklib-head-") as tmp:
+        archive = subprocess.run(["git", "archive", "HEAD", "figures", "report"], cwd=root, capture_output=True)
+        if archive.returncode != 0:  # a path not committed yet: take what there is
+            archive = subprocess.run(["git", "archive", "HEAD", "report"], cwd=root, capture_output=True)
+        if archive.returncode != 0:
+            raise ValueError(f"cannot read HEAD's figures/ and report/ with git archive: {archive.stderr.decode()}")
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        (Path(tmp) / "figures").mkdir(exist_ok=True)
+        yield Path(tmp)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -677,9 +712,15 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("build", help="render the report into build/report/ (and report/README.md for 'report')")
     b.add_argument("--profile", default="report", help=f"one of {', '.join(PROFILES)} (default: report)")
-    sub.add_parser("readme", help="rewrite the committed report/README.md from figures/")
+    r = sub.add_parser("readme", help="rewrite the committed report/README.md from figures/")
     c = sub.add_parser("check", help="the provenance check of the committed figures and results")
     c.add_argument("--available", action="store_true", help="check only lessons whose results are committed")
+    for p in (r, c):
+        p.add_argument(
+            "--committed",
+            action="store_true",
+            help="use figures/ and report/ as committed at HEAD, not the working tree",
+        )
     args = parser.parse_args(argv)
     try:
         if args.cmd == "build":
@@ -687,9 +728,13 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"wrote {path}")
             return 0
         if args.cmd == "readme":
-            print(f"wrote {write_readme()}")
+            print(f"wrote {write_readme(committed=args.committed)}")
             return 0
-        problems, notes = check(available=args.available)
+        if args.committed:
+            with committed_tree(Path(os.environ.get("SEEKLIB_ROOT", ROOT))) as head:
+                problems, notes = check(head, available=args.available)
+        else:
+            problems, notes = check(available=args.available)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

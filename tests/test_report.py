@@ -17,6 +17,7 @@ PNG = bytes.fromhex(  # a valid 1x1 PNG
 )
 
 VALUES = {
+    "pct_table": {"sgd": 0.5, "adam": 0.9},
     "pct": 0.95,
     "return": 123.4,
     "int": 500_000,
@@ -189,5 +190,6 @@ def test_bad_profile_fails_clearly(project, capsys):
 def test_committed_files_pass_the_available_check(monkeypatch):
     """The check CI runs: every committed figure and results file has report-profile provenance."""
     monkeypatch.delenv("SEEKLIB_ROOT", raising=False)
-    problems, _ = report.check(REPO, available=True)
+    with report.committed_tree(REPO) as head:  # HEAD, not files a running notebook is writing right now
+        problems, _ = report.check(head, available=True)
     assert problems == [], "\n".join(problems)
