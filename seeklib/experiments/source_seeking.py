@@ -97,6 +97,33 @@ class VisitRecorder(gym.Wrapper):
         return out
 
 
+class GradientFeature(gym.ObservationWrapper):
+    """Append a least-squares estimate of the signal's gradient direction to the state observation.
+
+    From the observation alone (no simulator access, no source position): ``Delta log s_k ~ g . Delta x_k`` over
+    the last K steps (``seeklib.envs.baselines.GradientSearcher.gradient``), solved for the horizontal ``g``.
+    Appends ``(g_x, g_y) / |g|`` and ``tanh(|g| * 100)``; the net no longer has to learn a 2 x 2 least-squares
+    solve from 20 numbers. Lesson 04 measures what this costs to leave out (the ablation).
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        from seeklib.envs.baselines import GradientSearcher
+
+        if not isinstance(env.observation_space, gym.spaces.Box):
+            raise ValueError("GradientFeature needs obs_mode='state'")
+        self.searcher = GradientSearcher.for_env(env)
+        low = np.concatenate([env.observation_space.low, -np.ones(3, np.float32)])
+        high = np.concatenate([env.observation_space.high, np.ones(3, np.float32)])
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+
+    def observation(self, obs):
+        g = self.searcher.gradient(obs)
+        n = float(np.linalg.norm(g))
+        u = g / n if n > 1e-9 else np.zeros(2)
+        return np.concatenate([obs, [u[0], u[1], np.tanh(n * 100.0)]]).astype(np.float32)
+
+
 def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | None = None, **env_kwargs):
     """A ``make_env(train: bool) -> gym.Env`` for ``seeklib.train.train``.
 
@@ -104,13 +131,18 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
         obs_mode: ``"state"`` or ``"image"``.
         reward: ``"eq6"``, ``"eq16"``, ``"eq17"`` or ``"shaped"``.
         record: if a list, the training env is wrapped in ``VisitRecorder`` and appended to it.
-        env_kwargs: passed to ``gymnasium.make`` (``image_size``, ``forest_size``, ...).
+        env_kwargs: passed to ``gymnasium.make`` (``image_size``, ``forest_size``, ...); ``grad_feature=True``
+            wraps the state observation in ``GradientFeature``.
     """
 
     register_envs()  # idempotent; also covers an install where ``import seeklib`` did not run __init__
 
     def make_env(train: bool = True) -> gym.Env:
-        env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, reward=reward, **env_kwargs)
+        kw = dict(env_kwargs)
+        grad = kw.pop("grad_feature", False)
+        env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, reward=reward, **kw)
+        if grad:
+            env = GradientFeature(env)
         if train and record is not None:
             env = VisitRecorder(env)
             record.append(env)

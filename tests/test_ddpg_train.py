@@ -1,0 +1,73 @@
+"""DDPG through seeklib.train: it learns an easy task, resumes from a checkpoint, loads with load_agent;
+the source-seeking experiment helpers (visit frame, gradient feature, visitation maps)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from seeklib.agents.ddpg import DDPGAgent, DDPGConfig
+from seeklib.train import evaluate, train
+
+torch.set_num_threads(1)
+
+EASY = DDPGConfig(optimizer="adam", actor_lr=1e-3, critic_lr=1e-3, tau=0.005, learning_starts=500, hidden=[64, 64],
+                  noise="gaussian", noise_sigma=0.1, lr_decay_epochs=0)  # fmt: skip
+
+
+def make_pendulum(train: bool = True):
+    return gym.make("Pendulum-v1")
+
+
+@pytest.mark.slow
+def test_a_short_run_on_pendulum_improves_the_return():
+    env = make_pendulum()
+    agent = DDPGAgent(env.observation_space, env.action_space, EASY, device="cpu", seed=0)
+    before = evaluate(agent, make_pendulum(), episodes=3, seed=123)["eval_return_mean"]
+    train(agent, make_pendulum, 4_000, None, eval_every=0, seed=0, progress=False)
+    after = evaluate(agent, make_pendulum(), episodes=3, seed=123)["eval_return_mean"]
+    assert after > before + 300, (before, after)  # measured: about -1300 -> -150 on this machine
+
+
+def test_resume_continues_and_load_agent_reproduces_actions(tmp_path):
+    from seeklib.agents import load_agent
+
+    env = make_pendulum()
+    cfg = DDPGConfig(learning_starts=100, batch_size=32, hidden=[16], buffer_size=1_000)
+    agent = DDPGAgent(env.observation_space, env.action_space, cfg, device="cpu", seed=1)
+    train(agent, make_pendulum, 400, tmp_path, eval_every=200, eval_episodes=1, checkpoint_every=100,
+          progress=False, _stop_at=250)  # fmt: skip
+    agent2 = DDPGAgent(env.observation_space, env.action_space, cfg, device="cpu", seed=1)
+    out = train(agent2, make_pendulum, 400, tmp_path, eval_every=200, eval_episodes=1, checkpoint_every=100,
+                resume=True, progress=False)  # fmt: skip
+    assert out["step"] == 400 and agent2.num_steps == 400
+    loaded = load_agent(tmp_path, device="cpu")
+    obs = np.array([1.0, 0.0, 0.5], np.float32)
+    assert np.allclose(loaded.act(obs, explore=False), agent2.act(obs, explore=False))
+
+
+def test_visit_frame_puts_start_at_origin_and_source_at_1_0():
+    from seeklib.experiments import source_seeking as ss
+
+    env = ss.VisitRecorder(ss.env_factory("state", "shaped")(train=False))
+    env.reset(seed=5)
+    assert env.visits[0][1:] == pytest.approx((0.0, 0.0), abs=1e-6)
+    src = np.asarray(env.unwrapped.forest.source[:2], float)
+    p = (src - env._origin) @ env._rot.T / env._scale
+    assert p == pytest.approx([1.0, 0.0], abs=1e-6)
+    env.step(env.action_space.sample())
+    hists, extent = ss.visitation_maps(np.array(env.visits, np.float32), [0, 1, 2])
+    assert hists.shape == (2, 40, 40) and hists[0].sum() == pytest.approx(1.0)
+    env.close()
+
+
+def test_gradient_feature_appends_a_unit_direction():
+    from seeklib.experiments import source_seeking as ss
+
+    env = ss.env_factory("state", "shaped", grad_feature=True)(train=False)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([1.0, 0.0, 0.0], np.float32))
+    assert env.observation_space.contains(obs)
+    assert np.linalg.norm(obs[-3:-1]) == pytest.approx(1.0, abs=1e-4)
+    env.close()
