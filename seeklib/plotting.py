@@ -32,6 +32,8 @@ def aligned(frames: Sequence[pd.DataFrame], x: str, y: str, grid: np.ndarray | N
     """
     runs = []
     for f in frames:
+        if y not in f or x not in f:
+            continue
         f = f.dropna(subset=[y]).sort_values(x)
         if f.empty:
             continue

@@ -66,6 +66,7 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
         seed=spec.seed,
         progress=False,
         save_buffer=False,
+        log_every=min(1_000, max(50, spec.total_steps // 50)),
         extra_config={"env_name": spec.env_id, "grid_name": spec.name},
     )
     (run_dir / "done.json").write_text(_key(spec))

@@ -1,0 +1,36 @@
+"""Lesson helpers: autocorrelation by hand, the tail-chasing measurement, the cached grid runner."""
+
+import numpy as np
+import pytest
+
+from seeklib.experiments import replay as rx
+from seeklib.experiments.grid import RunSpec, final_metric, is_done, run_grid
+from seeklib.experiments.target_networks import collect_transitions, fitted_q_drift
+
+
+def test_autocorrelation_by_hand():
+    x = np.array([[1.0], [2.0], [3.0], [4.0]])  # mean 2.5, centred -1.5 -0.5 0.5 1.5, var 1.25
+    acf = rx.autocorrelation(x, max_lag=1)
+    assert acf[0, 0] == pytest.approx(1.0)
+    assert acf[1, 0] == pytest.approx(((-1.5 * -0.5) + (-0.5 * 0.5) + (0.5 * 1.5)) / 3 / 1.25)
+
+
+def test_target_network_stops_tail_chasing():
+    data = collect_transitions(steps=3_000, seed=0)
+    none = fitted_q_drift(data, "none", updates=600, log_every=200)
+    soft = fitted_q_drift(data, "soft", tau=0.005, updates=600, log_every=200)
+    assert none["mean_max_q"][-1] > 3 * soft["mean_max_q"][-1]
+    assert none["target_shift"][-1] > soft["target_shift"][-1]
+    with pytest.raises(ValueError, match="valid: none, hard, soft"):
+        fitted_q_drift(data, "polyak")
+
+
+def test_grid_caches_finished_runs(tmp_path):
+    spec = RunSpec("tiny", "dqn", "CartPole-v1", 0, 300, {"learning_starts": 50}, eval_every=150, eval_episodes=1)
+    runs = run_grid([spec], tmp_path, progress=False)
+    assert is_done(spec, runs["tiny"][0])
+    mtime = (runs["tiny"][0] / "checkpoint.pt").stat().st_mtime
+    run_grid([spec], tmp_path, progress=False)  # cached: not retrained
+    assert (runs["tiny"][0] / "checkpoint.pt").stat().st_mtime == mtime
+    mean, per_seed = final_metric(runs["tiny"])
+    assert len(per_seed) == 1 and mean == per_seed[0]
