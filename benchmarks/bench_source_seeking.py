@@ -22,19 +22,23 @@ import numpy as np  # noqa: E402
 from seeklib.envs.source_seeking import SourceSeekingEnv  # noqa: E402
 
 
-def steps_per_second(env: SourceSeekingEnv, steps: int, seed: int = 0) -> tuple[float, int]:
-    """Run ``steps`` random steps (resetting at episode ends); return (steps/s, episodes)."""
+def steps_per_second(env: SourceSeekingEnv, steps: int, seed: int = 0) -> tuple[float, float, int]:
+    """Run ``steps`` random steps (resetting at episode ends).
+
+    Returns (steps per wall-clock second, steps per CPU second of this process, episodes). On a loaded
+    machine the CPU-time rate is what one free core would give; on an idle one the two agree.
+    """
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1, 1, size=(steps, 3)).astype(np.float32)
     env.reset(seed=seed)
     episodes = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in actions:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             episodes += 1
             env.reset()
-    return steps / (time.perf_counter() - t0), episodes
+    return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0), episodes
 
 
 def piece_costs(n: int = 2000) -> dict[str, float]:
@@ -82,16 +86,16 @@ def main(argv=None) -> dict:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, load avg {load:.2f}")
     results = {}
-    env = SourceSeekingEnv(obs_mode="state")
-    sps, eps = steps_per_second(env, args.steps)
-    env.close()
-    results["state_steps_per_s"] = sps
-    print(f"state mode : {sps:8.0f} steps/s  ({args.steps} steps, {eps} episodes; target >= 3000)")
-    env = SourceSeekingEnv(obs_mode="image", image_size=64)
-    sps, eps = steps_per_second(env, args.image_steps)
-    env.close()
-    results["image_steps_per_s"] = sps
-    print(f"image mode : {sps:8.0f} steps/s  ({args.image_steps} steps, {eps} episodes, 64x64; target >= 500)")
+    for mode, steps, target in [("state", args.steps, 3000), ("image", args.image_steps, 500)]:
+        env = SourceSeekingEnv(obs_mode=mode, image_size=64)
+        sps, cps, eps = steps_per_second(env, steps)
+        env.close()
+        results[f"{mode}_steps_per_s"] = sps
+        results[f"{mode}_steps_per_cpu_s"] = cps
+        print(
+            f"{mode} mode : {sps:8.0f} steps/s wall, {cps:8.0f} steps per CPU-second "
+            f"({steps} steps, {eps} episodes{', 64x64' if mode == 'image' else ''}; target >= {target})"
+        )
     for k, v in piece_costs().items():
         results[k] = v
         print(f"  {k:20s} {v:8.1f}")

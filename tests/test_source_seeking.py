@@ -383,3 +383,51 @@ def test_baselines_on_a_few_forests():
 def test_searcher_needs_state_obs():
     with pytest.raises(ValueError, match="obs_mode='state'"):
         GradientSearcher.for_env(SourceSeekingEnv(obs_mode="image", image_size=16))
+
+
+# ---- the broad phase is exact ---------------------------------------------------------------------
+def test_broad_phase_changes_nothing():
+    """Skipping pybullet queries when no trunk is near gives the same observations and episode ends."""
+    actions = np.random.default_rng(3).uniform(-1, 1, size=(400, 3)).astype(np.float32)
+    runs = []
+    for prune in (True, False):
+        e = SourceSeekingEnv()
+        e.prune_checks = prune
+        obs, _ = e.reset(seed=21)
+        out = [obs]
+        for a in actions:
+            obs, r, te, tr, info = e.step(a)
+            out.append(np.append(obs, [r, te, tr, info["collision"]]))
+            if te or tr:
+                obs, _ = e.reset()
+                out.append(obs)
+        runs.append(out)
+        e.close()
+    assert len(runs[0]) == len(runs[1])
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_trunk_grid_matches_brute_force():
+    from seeklib.envs.forest import TrunkGrid
+
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-50, 50, size=(60, 2))
+    r = rng.uniform(0.15, 0.4, size=60)
+    for reach in (0.35, 5.0):
+        grid = TrunkGrid(xy, r, reach=reach)
+        for x, y in rng.uniform(-55, 55, size=(3000, 2)):
+            brute = bool(np.any(np.hypot(xy[:, 0] - x, xy[:, 1] - y) - r <= reach))
+            assert grid.any_within(x, y) == brute
+
+
+def test_backdrop_horizon_row():
+    from seeklib.envs.forest import backdrop
+
+    img = backdrop(64, 64, pitch=0.0, fov_deg=90.0)  # level camera: horizon at the middle row
+    assert img.shape == (3, 64, 64) and img.dtype == np.uint8
+    sky, ground = img[:, 31, 0], img[:, 32, 0]
+    assert sky[2] > sky[0] and ground[1] > ground[2]  # blue sky above, green ground below
+    tilted = backdrop(64, 64, pitch=math.atan(0.15), fov_deg=90.0)  # looking down: horizon moves up
+    rows_ground = int(np.sum(tilted[2, :, 0] < 150))
+    assert rows_ground == 64 - int(np.ceil((1 - 0.15) * 32 - 0.5))

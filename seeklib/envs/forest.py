@@ -210,32 +210,29 @@ class ForestScene:
 
 
 class TrunkGrid:
-    """A uniform grid over the trunks for "is any trunk surface within ``reach`` of (x, y)?" queries.
+    """A uniform grid over the trunks answering "is any trunk surface within ``reach`` of (x, y)?".
 
     The environment asks it before calling pybullet's collision detection or ray tests: when no trunk is
     near, pybullet would find nothing, so the call is skipped (an exact broad phase, not an approximation).
+    Each cell lists every trunk whose disc grown by ``reach`` overlaps the cell, so a query reads one cell.
     """
 
-    def __init__(self, xy: np.ndarray, radius: np.ndarray, cell: float):
+    def __init__(self, xy: np.ndarray, radius: np.ndarray, reach: float, cell: float = 2.0):
+        self.reach = float(reach)
         self.cell = float(cell)
         self.cells: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
-        for (x, y), r in zip(np.asarray(xy, dtype=np.float64).tolist(), np.asarray(radius).tolist()):
-            key = (int(x // self.cell), int(y // self.cell))
-            self.cells.setdefault(key, []).append((x, y, r))
-        self.max_radius = float(np.max(radius)) if len(radius) else 0.0
+        for (x, y), r in zip(np.asarray(xy, dtype=np.float64).reshape(-1, 2).tolist(), np.asarray(radius).tolist()):
+            lim = r + self.reach
+            entry = (x, y, lim * lim)
+            for i in range(int((x - lim) // self.cell), int((x + lim) // self.cell) + 1):
+                for j in range(int((y - lim) // self.cell), int((y + lim) // self.cell) + 1):
+                    self.cells.setdefault((i, j), []).append(entry)
 
-    def any_within(self, x: float, y: float, reach: float) -> bool:
-        """True when some trunk's surface is within ``reach`` (m, horizontal) of ``(x, y)``.
-
-        Requires ``reach + max_radius <= cell`` (one ring of neighbour cells is searched).
-        """
-        i, j = int(x // self.cell), int(y // self.cell)
-        for di in (-1, 0, 1):
-            for dj in (-1, 0, 1):
-                for tx, ty, r in self.cells.get((i + di, j + dj), ()):
-                    lim = reach + r
-                    if (tx - x) ** 2 + (ty - y) ** 2 <= lim * lim:
-                        return True
+    def any_within(self, x: float, y: float) -> bool:
+        """True when some trunk's surface is within ``reach`` (m, horizontally) of ``(x, y)``."""
+        for tx, ty, lim2 in self.cells.get((int(x // self.cell), int(y // self.cell)), ()):
+            if (tx - x) ** 2 + (ty - y) ** 2 <= lim2:
+                return True
         return False
 
 

@@ -16,6 +16,7 @@ values. Symbols, as in the seed (``003_17e5386167380c6e.txt``, section 3.1 and 4
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,7 +45,7 @@ def distance_from_signal(s, alpha: float = ALPHA):
 
 
 def _norm(v) -> float:
-    return math.sqrt(sum(float(x) * float(x) for x in v))
+    return math.hypot(*v)
 
 
 def cosine_similarity(p, v, eps: float = 1e-8) -> float:
@@ -52,11 +53,11 @@ def cosine_similarity(p, v, eps: float = 1e-8) -> float:
 
     ``p``, ``v``: sequences of 3 floats (lists, tuples or arrays). Plain-float math: this runs every step.
     """
-    denom = _norm(p) * _norm(v)
+    denom = math.hypot(*p) * math.hypot(*v)
     if denom < eps:
         return 0.0
-    dot = sum(float(a) * float(b) for a, b in zip(p, v))
-    return max(-1.0, min(1.0, dot / denom))
+    dot = math.fsum(map(operator.mul, p, v))
+    return max(-1.0, min(1.0, float(dot) / denom))
 
 
 def reward_explore(d_start: float, d_max: float) -> float:

@@ -311,7 +311,8 @@ class SourceSeekingEnv(gym.Env):
         self._forest = f
         self._source = [float(x) for x in f.source]
         self._scene.place(f)
-        self._grid = TrunkGrid(f.trunk_xy, f.trunk_radius, cell=self.ray_range + 0.5)
+        self._near_grid = TrunkGrid(f.trunk_xy, f.trunk_radius, reach=DRONE_RADIUS + 0.05)  # collisions
+        self._ray_grid = TrunkGrid(f.trunk_xy, f.trunk_radius, reach=self.ray_range)  # range finders
         self._pos = [float(x) for x in f.start]
         self._vel = [0.0, 0.0, 0.0]
         self._yaw = float(f.start_yaw)
@@ -366,7 +367,7 @@ class SourceSeekingEnv(gym.Env):
                 not self.prune_checks
                 or z < DRONE_RADIUS + 0.05
                 or z > self._canopy_low - DRONE_RADIUS - 0.05
-                or self._grid.any_within(x, y, DRONE_RADIUS + 0.05)
+                or self._near_grid.any_within(x, y)
             ):
                 pb.resetBasePositionAndOrientation(drone, self._pos, yaw_quaternion(self._yaw), physicsClientId=cid)
                 pb.performCollisionDetection(physicsClientId=cid)
@@ -431,7 +432,7 @@ class SourceSeekingEnv(gym.Env):
         if self.n_rays == 0:
             return []
         x, y, z = self._pos
-        if self.prune_checks and not self._grid.any_within(x, y, self.ray_range):
+        if self.prune_checks and not self._ray_grid.any_within(x, y):
             return [1.0] * self.n_rays  # nothing within reach: what pybullet's rays would report
         r0, r1 = DRONE_RADIUS + 0.01, self.ray_range
         dirs = self._ray_dirs2d
