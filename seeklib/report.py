@@ -51,13 +51,16 @@ SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "ma
 # dicts, printed as a Markdown table where the template places it), "pct_table" (a table of rates).
 # --------------------------------------------------------------------------------------------------
 REQUIRED_METRICS: dict[str, dict[str, str]] = {
-    "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct"},
+    "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct", "eval_forests": "int",
+                              "state_steps_per_s": "num", "image_steps_per_s": "num"},
     # Every results table also shows any other metric the lesson's file holds.
     "01_experience_replay": {"lag1_autocorrelation": "num", "batch_lag1_consecutive": "num",
                              "batch_lag1_replay": "num", "online_final_eval_return": "return",
                              "best_replay_final_eval_return": "return", "uniform_final_eval_return": "return",
                              "prioritized_final_eval_return": "return", "total_steps": "int"},
-    "02_target_networks": {},
+    "02_target_networks": {"value_bound": "num", "no_target_final_eval_return": "return",
+                           "hard30_final_eval_return": "return", "soft0005_final_eval_return": "return",
+                           "soft0001_final_eval_return": "return", "total_steps": "int"},
     "03_ddpg_source_seeking": {"final_return": "return", "success_rate": "pct", "total_steps": "int",
                                "eval_forests": "int"},
     "04_reward_shaping": {"success_rate_state": "pct", "success_rate_image": "pct",
@@ -74,10 +77,44 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
 # Figures the report must show, per lesson, with their captions (shown first in the lesson's section; every
 # other figure of the lesson follows). A missing one renders as "not yet made" and fails the check.
 REQUIRED_FIGURES: dict[str, dict[str, str]] = {
+    "00_source_seeking_env": {
+        "00_world_views": "The world: a forest from above and from the chase camera",
+        "00_forests": "Forests of different seeds",
+        "00_camera_frames": "The drone's camera frames (the image observation)",
+        "00_signal_field": "The heat signal of eq. 7 over the forest",
+        "00_noise": "Sensor noise on the signal",
+        "00_reward_terms": "The reward terms of eq. 6 and 13-17 along a trajectory",
+        "00_baselines": "Random policy and scripted signal-climbing searcher on held-out forests",
+    },
+    "01_experience_replay": {
+        "01_autocorrelation": "Autocorrelation of consecutive CartPole states, and inside a minibatch",
+        "01_replay_sizes": "DQN on CartPole-v1: online against replay buffers of several sizes",
+        "01_sum_tree": "Proportional sampling from the sum tree against the priorities",
+        "01_prioritized": "Prioritized against uniform replay",
+    },
+    "02_target_networks": {
+        "02_tail_chasing": "Chasing its own tail: Q-values without a target network",
+        "02_dqn_targets": "No target network, a hard copy every 30 updates, and soft updates",
+    },
     "03_ddpg_source_seeking": {
         "03_fig2_reward": "Reward vs training iterations, reward eq. 6 (the seed's figure 2)",
         "03_fig3_policy_loss": "Policy loss vs training iterations, reward eq. 6 (the seed's figure 3)",
         "03_fig4_critic_loss": "Critic loss vs training iterations, reward eq. 6 (the seed's figure 4)",
+        "03_ou_noise": "The OU noise of eq. 9-12 in the standard form and in the seed's form",
+        "03_episode_frames": "An episode of the trained drone",
+    },
+    "04_reward_shaping": {
+        "04_fig5_eq16_episode_return": "Reward vs training iterations, reward eq. 16 (the seed's figure 5)",
+        "04_fig6_eq16_loss_actor": "Policy loss vs training iterations, reward eq. 16 (the seed's figure 6)",
+        "04_fig7_eq16_loss_critic": "Critic loss vs training iterations, reward eq. 16 (the seed's figure 7)",
+        "04_fig8_eq17_episode_return": "Reward vs training iterations, reward eq. 17 (the seed's figure 8)",
+        "04_fig9_eq17_loss_actor": "Policy loss vs training iterations, reward eq. 17 (the seed's figure 9)",
+        "04_fig10_eq17_loss_critic": "Critic loss vs training iterations, reward eq. 17 (the seed's figure 10)",
+        "04_visitation_maps": "Difficulty 1: state visitation over training",
+        "04_lr_grid": "Difficulty 2: held-out success over actor and critic learning rates",
+        "04_optimizers": "Difficulty 3: SGD, SGD with momentum, and Adam",
+        "04_ablation": "The fixes, one undone at a time",
+        "04_ddpg_vs_td3": "DDPG against TD3 on the same task",
     },
 }
 
