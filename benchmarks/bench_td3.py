@@ -1,0 +1,237 @@
+"""Steps per second of TD3's whole training loop: seeklib's agent next to a plain CleanRL-style loop.
+
+Both loops run the same algorithm at the same size (256-256 nets, batch 256, one update per env step, actor
+and targets every 2nd update) on the same environment, in one process, one thread. Other work on a shared
+machine changes the speed from minute to minute, so the two loops alternate in short rounds and the
+report gives the median over rounds and the ratio within each round.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_td3.py --env Hopper-v5 --rounds 5 --steps 300
+
+The plain reference (``PlainTD3``) is CleanRL's ``td3_continuous_action.py`` in miniature: two separate
+``nn.Sequential`` critics, ``torch.optim.Adam`` with its defaults, a Python loop over parameters for the
+soft update, a numpy ring buffer, the losses read with ``.item()`` only when logged (every 100 steps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+# ------------------------------------------------------------------------------------------------
+# The plain reference: a straightforward TD3, as a reader would first write it
+# ------------------------------------------------------------------------------------------------
+def _mlp(i: int, o: int, hidden: int, out_act: bool = False) -> nn.Sequential:
+    layers = [nn.Linear(i, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, o)]
+    return nn.Sequential(*layers, *([nn.Tanh()] if out_act else []))
+
+
+class PlainTD3:
+    """CleanRL-style TD3 (same maths as ``seeklib.agents.td3``): act / observe / update(step)."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        hidden: int = 256,
+        batch_size: int = 256,
+        learning_starts: int = 1_000,
+        buffer_size: int = 1_000_000,
+        seed: int = 0,
+    ):
+        torch.manual_seed(seed)
+        od, ad = env.observation_space.shape[0], env.action_space.shape[0]
+        self.low, self.high = env.action_space.low, env.action_space.high
+        self.scale = torch.tensor((self.high - self.low) / 2, dtype=torch.float32)
+        self.bias = torch.tensor((self.high + self.low) / 2, dtype=torch.float32)
+        self.actor, self.actor_t = _mlp(od, ad, hidden, True), _mlp(od, ad, hidden, True)
+        self.qf1, self.qf2 = _mlp(od + ad, 1, hidden), _mlp(od + ad, 1, hidden)
+        self.qf1_t, self.qf2_t = _mlp(od + ad, 1, hidden), _mlp(od + ad, 1, hidden)
+        for t, o in ((self.actor_t, self.actor), (self.qf1_t, self.qf1), (self.qf2_t, self.qf2)):
+            t.load_state_dict(o.state_dict())
+        self.q_opt = torch.optim.Adam(list(self.qf1.parameters()) + list(self.qf2.parameters()), lr=3e-4)
+        self.a_opt = torch.optim.Adam(self.actor.parameters(), lr=3e-4)
+        n = buffer_size
+        self.obs, self.next_obs = np.zeros((n, od), np.float32), np.zeros((n, od), np.float32)
+        self.actions, self.rewards = np.zeros((n, ad), np.float32), np.zeros(n, np.float32)
+        self.terms = np.zeros(n, np.float32)
+        self.pos, self.size, self.n = 0, 0, n
+        self.batch_size, self.learning_starts = batch_size, learning_starts
+        self.rng = np.random.default_rng(seed)
+        self.logged: dict[str, float] = {}
+
+    def pi(self, net, obs):
+        return net(obs) * self.scale + self.bias
+
+    def act(self, obs):
+        if self.size < self.learning_starts:
+            return self.rng.uniform(self.low, self.high).astype(np.float32)
+        with torch.no_grad():
+            a = self.pi(self.actor, torch.Tensor(obs).unsqueeze(0))[0]
+            a += torch.normal(0, self.scale * 0.1)
+        return a.numpy().clip(self.low, self.high)
+
+    def observe(self, obs, action, reward, next_obs, terminated):
+        i = self.pos
+        self.obs[i], self.actions[i], self.rewards[i], self.next_obs[i], self.terms[i] = (
+            obs,
+            action,
+            reward,
+            next_obs,
+            terminated,
+        )
+        self.pos, self.size = (i + 1) % self.n, min(self.size + 1, self.n)
+
+    def update(self, step: int):
+        if self.size < self.learning_starts:
+            return
+        idx = self.rng.integers(0, self.size, self.batch_size)
+        s, a = torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx])
+        r, s2, d = (
+            torch.from_numpy(self.rewards[idx]),
+            torch.from_numpy(self.next_obs[idx]),
+            torch.from_numpy(self.terms[idx]),
+        )
+        with torch.no_grad():
+            noise = (torch.randn_like(a) * 0.2 * self.scale).clamp(-0.5 * self.scale, 0.5 * self.scale)
+            a2 = (self.pi(self.actor_t, s2) + noise).clamp(torch.from_numpy(self.low), torch.from_numpy(self.high))
+            x2 = torch.cat([s2, a2], 1)
+            q_next = torch.min(self.qf1_t(x2), self.qf2_t(x2)).view(-1)
+            y = r + 0.99 * (1 - d) * q_next
+        x = torch.cat([s, a], 1)
+        q1, q2 = self.qf1(x).view(-1), self.qf2(x).view(-1)
+        q_loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
+        self.q_opt.zero_grad()
+        q_loss.backward()
+        self.q_opt.step()
+        if step % 2 == 0:
+            actor_loss = -self.qf1(torch.cat([s, self.pi(self.actor, s)], 1)).mean()
+            self.a_opt.zero_grad()
+            actor_loss.backward()
+            self.a_opt.step()
+            for net, tnet in ((self.actor, self.actor_t), (self.qf1, self.qf1_t), (self.qf2, self.qf2_t)):
+                for p, tp in zip(net.parameters(), tnet.parameters()):
+                    tp.data.copy_(0.005 * p.data + 0.995 * tp.data)
+            if step % 100 == 0:
+                self.logged = {"loss/critic": q_loss.item(), "loss/actor": actor_loss.item()}
+
+
+# ------------------------------------------------------------------------------------------------
+# One env loop for both, so the only difference is the agent
+# ------------------------------------------------------------------------------------------------
+class Loop:
+    def __init__(self, agent, env: gym.Env, plain: bool, seed: int):
+        self.agent, self.env, self.plain = agent, env, plain
+        self.obs, _ = env.reset(seed=seed)
+        self.step_count = 0
+
+    def run(self, n: int) -> float:
+        """``n`` env steps (act, step, store, update); returns the wall time in seconds."""
+        agent, env = self.agent, self.env
+        t0 = time.perf_counter()
+        for _ in range(n):
+            action = agent.act(self.obs)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            if self.plain:
+                agent.observe(self.obs, action, reward, next_obs, terminated)
+            else:
+                agent.observe(self.obs, action, reward, next_obs, terminated, truncated)
+            self.step_count += 1
+            agent.update(self.step_count)
+            self.obs = next_obs
+            if terminated or truncated:
+                self.obs, _ = env.reset()
+        return time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="Hopper-v5", help="a continuous-action gymnasium id (default Hopper-v5)")
+    p.add_argument("--steps", type=int, default=300, help="env steps per timed round and loop")
+    p.add_argument("--rounds", type=int, default=5, help="timed rounds (the loops alternate)")
+    p.add_argument("--learning_starts", type=int, default=1_000, help="random steps before timing starts")
+    p.add_argument(
+        "--train_loop_steps",
+        type=int,
+        default=500,
+        help="also time seeklib.train.train end to end for this many learning steps (0: skip)",
+    )
+    p.add_argument("--threads", type=int, default=1, help="torch threads (1 on the shared machine)")
+    args = p.parse_args(argv)
+    torch.set_num_threads(args.threads)
+
+    from seeklib.agents.td3 import TD3Agent, TD3Config
+
+    env_fast, env_plain = gym.make(args.env), gym.make(args.env)
+    fast = TD3Agent(
+        env_fast.observation_space,
+        env_fast.action_space,
+        TD3Config(learning_starts=args.learning_starts),
+        device="cpu",
+        seed=0,
+    )
+    plain = PlainTD3(env_plain, learning_starts=args.learning_starts)
+    loops = {"plain": Loop(plain, env_plain, True, 0), "seeklib": Loop(fast, env_fast, False, 0)}
+    for loop in loops.values():  # fill the buffers with the random start phase, then warm up
+        loop.run(args.learning_starts + 50)
+
+    times: dict[str, list[float]] = {"plain": [], "seeklib": []}
+    for r in range(args.rounds):
+        order = ("plain", "seeklib") if r % 2 == 0 else ("seeklib", "plain")
+        for name in order:
+            times[name].append(args.steps / loops[name].run(args.steps))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    paired = [f / p for f, p in zip(times["seeklib"], times["plain"])]
+    print(
+        f"env {args.env}, torch {torch.__version__}, {torch.get_num_threads()} thread(s), "
+        f"{args.rounds} rounds x {args.steps} steps after {args.learning_starts} random steps"
+    )
+    for name in ("plain", "seeklib"):
+        print(
+            f"  {name:8s} loop: {med[name]:7.1f} env steps/s (median; rounds: "
+            f"{', '.join(f'{x:.0f}' for x in times[name])})"
+        )
+    print(
+        f"  speed-up: {med['seeklib'] / med['plain']:.2f}x (ratio of medians); per round "
+        f"{', '.join(f'{x:.2f}' for x in paired)}"
+    )
+    result = {
+        "plain_steps_per_s": med["plain"],
+        "seeklib_steps_per_s": med["seeklib"],
+        "speedup": med["seeklib"] / med["plain"],
+        "paired_speedups": paired,
+    }
+
+    if args.train_loop_steps > 0:  # the real thing: seeklib.train.train with logging and the progress bar
+        from seeklib.train import train
+
+        agent = TD3Agent(
+            env_fast.observation_space,
+            env_fast.action_space,
+            TD3Config(learning_starts=args.learning_starts),
+            device="cpu",
+            seed=1,
+        )
+        t0 = time.perf_counter()
+        out = train(agent, lambda train: gym.make(args.env), args.learning_starts, None, eval_every=0, progress=False)
+        t_random = time.perf_counter() - t0
+        assert agent.num_steps == out["step"]  # the start phase is done; the next call learns from step 1
+        t0 = time.perf_counter()
+        train(agent, lambda train: gym.make(args.env), args.train_loop_steps, None, eval_every=0, progress=False)
+        sps = args.train_loop_steps / (time.perf_counter() - t0)
+        print(
+            f"  seeklib.train.train end to end: {sps:.1f} env steps/s while learning "
+            f"({args.learning_starts / t_random:.0f} steps/s in the random start phase)"
+        )
+        result["train_loop_steps_per_s"] = sps
+    return result
+
+
+if __name__ == "__main__":
+    main()

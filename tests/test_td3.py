@@ -1,0 +1,313 @@
+"""TD3: the twin critic, the clipped double-Q target with smoothing, the delayed updates, truncation, checkpoints."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from seeklib.agents.td3 import TD3Agent, TD3Config, clipped_double_q_target, smoothed_target_action
+from seeklib.buffers import Batch
+from seeklib.nets.mlp import Critic
+from seeklib.nets.twin import TwinCritic
+
+torch.set_num_threads(1)
+
+BOX1 = gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)
+ACT1 = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+
+# ---- the twin critic is two ordinary critics ----------------------------------------------------
+def test_twin_critic_matches_two_separate_critics():
+    torch.manual_seed(0)
+    critics = [Critic(5, 2, (16, 8)) for _ in range(2)]
+    twin = TwinCritic(5, 2, (16, 8))
+    twin.load_critics(critics)
+    obs, act = torch.randn(7, 5), torch.randn(7, 2)
+    q = twin(obs, act)
+    assert q.shape == (2, 7)
+    for k in range(2):
+        torch.testing.assert_close(q[k], critics[k](obs, act))
+    torch.testing.assert_close(twin.q1(obs, act), critics[0](obs, act))
+
+
+def test_twin_critic_gradients_match_separate_critics():
+    torch.manual_seed(1)
+    critics = [Critic(3, 1, (8,)) for _ in range(2)]
+    twin = TwinCritic(3, 1, (8,))
+    twin.load_critics(critics)
+    obs, act, y = torch.randn(4, 3), torch.randn(4, 1), torch.randn(4)
+    (twin(obs, act) - y).square().mean(dim=1).sum().backward()
+    sum(((c(obs, act) - y) ** 2).mean() for c in critics).backward()
+    for k, c in enumerate(critics):
+        lin = [m for m in c.modules() if isinstance(m, torch.nn.Linear)]
+        for layer, m in enumerate(lin):
+            torch.testing.assert_close(twin.weights[layer].grad[k], m.weight.grad.t())
+            torch.testing.assert_close(twin.biases[layer].grad[k, 0], m.bias.grad)
+
+
+def test_q1_with_detached_params_gives_action_gradient_only():
+    twin = TwinCritic(3, 2, (8,))
+    act = torch.randn(4, 2, requires_grad=True)
+    twin.q1(torch.randn(4, 3), act, detach_params=True).sum().backward()
+    assert act.grad is not None and act.grad.abs().sum() > 0
+    assert all(w.grad is None for w in twin.weights)
+
+
+def test_twin_critic_rejects_bad_sizes():
+    with pytest.raises(ValueError, match="obs_dim and act_dim must be >= 1"):
+        TwinCritic(0, 2)
+    with pytest.raises(ValueError, match="n_critics must be >= 1"):
+        TwinCritic(3, 2, n_critics=0)
+
+
+# ---- the equations, against hand-computed values -----------------------------------------------
+def test_smoothed_target_action_hand_computed():
+    mu_next = torch.tensor([[0.9, -0.2], [0.0, 0.3]])
+    noise = torch.tensor([[0.3, -0.7], [0.6, 0.1]])
+    # clip(noise, -0.5, 0.5) = [[0.3, -0.5], [0.5, 0.1]]; mu + eps = [[1.2, -0.7], [0.5, 0.4]]; clip to [-1, 1]
+    a = smoothed_target_action(mu_next, noise, 0.5, -1.0, 1.0)
+    torch.testing.assert_close(a, torch.tensor([[1.0, -0.7], [0.5, 0.4]]))
+
+
+def test_clipped_double_q_target_hand_computed():
+    r = torch.tensor([1.0, 2.0, 3.0])
+    terminated = torch.tensor([0.0, 1.0, 0.0])  # the third transition is a time-limit truncation: bootstraps
+    q_next = torch.tensor([[5.0, 4.0, 10.0], [3.0, 6.0, 8.0]])  # min over critics: [3, 4, 8]
+    y = clipped_double_q_target(r, terminated, q_next, gamma=0.99)
+    torch.testing.assert_close(y, torch.tensor([1.0 + 0.99 * 3.0, 2.0, 3.0 + 0.99 * 8.0]))
+
+
+def _hand_agent(gamma=0.9, **kw) -> TD3Agent:
+    """obs_dim = act_dim = 1, one hidden unit, weights set by hand:
+    mu'(s) = tanh(relu(s)), Q'_1(s, a) = relu(s + a), Q'_2(s, a) = relu(2 s)."""
+    cfg = TD3Config(hidden=(1,), gamma=gamma, learning_starts=0, batch_size=2, fused_adam=False, **kw)
+    agent = TD3Agent(BOX1, ACT1, cfg, device="cpu")
+    with torch.no_grad():
+        lin = [m for m in agent.actor_target.modules() if isinstance(m, torch.nn.Linear)]
+        for m in lin:
+            m.weight.fill_(1.0)
+            m.bias.zero_()
+        ct = agent.critic_target
+        ct.weights[0][0].copy_(torch.tensor([[1.0], [1.0]]))
+        ct.weights[0][1].copy_(torch.tensor([[2.0], [0.0]]))
+        ct.weights[1].fill_(1.0)
+        for b in ct.biases:
+            b.zero_()
+    return agent
+
+
+def test_td3_target_on_a_fixed_batch_hand_computed():
+    agent = _hand_agent(gamma=0.9)
+    next_obs = torch.tensor([[0.5], [2.0]])
+    rewards = torch.tensor([1.0, -1.0])
+    noise = torch.tensor([[0.1], [0.9]])  # scale = 1, so c = 0.5: the second draw is clipped to 0.5
+    # a~ = [tanh(0.5) + 0.1, clip(tanh(2) + 0.5, 1)] = [0.562117, 1.0]
+    # Q'_1 = [relu(0.5 + 0.562117), relu(2 + 1)] = [1.062117, 3.0];  Q'_2 = [1.0, 4.0];  min = [1.0, 3.0]
+    y_trunc = agent.target(next_obs, rewards, torch.tensor([0.0, 0.0]), noise=noise)
+    torch.testing.assert_close(y_trunc, torch.tensor([1.0 + 0.9 * 1.0, -1.0 + 0.9 * 3.0]))
+    y_term = agent.target(next_obs, rewards, torch.tensor([0.0, 1.0]), noise=noise)
+    torch.testing.assert_close(y_term, torch.tensor([1.9, -1.0]))
+    assert math.isclose(math.tanh(0.5) + 0.1 + 0.5, 1.062117, rel_tol=1e-5)
+
+
+def test_noise_is_scaled_by_the_action_bound():
+    act = gym.spaces.Box(-0.4, 0.4, (3,), np.float32)
+    agent = TD3Agent(
+        gym.spaces.Box(-np.inf, np.inf, (4,), np.float32), act, TD3Config(hidden=(8,), learning_starts=0), device="cpu"
+    )
+    torch.testing.assert_close(agent._policy_sigma, torch.full((3,), 0.2 * 0.4))
+    torch.testing.assert_close(agent._noise_clip, torch.full((3,), 0.5 * 0.4))
+    obs = np.zeros(4, np.float32)
+    mu = agent.act(obs, explore=False)
+    acts = np.stack([agent.act(obs) for _ in range(3000)])
+    assert np.all(acts >= -0.4) and np.all(acts <= 0.4)
+    assert np.allclose((acts - mu).std(axis=0), 0.1 * 0.4, rtol=0.1)
+
+
+def test_truncated_transitions_bootstrap_in_learn():
+    """``learn`` passes ``terminated`` (never ``truncated``) to the target."""
+    agent = _hand_agent()
+    seen = {}
+    original = agent.target
+
+    def spy(next_obs, rewards, terminated, noise=None):
+        seen["terminated"] = terminated.clone()
+        return original(next_obs, rewards, terminated, noise)
+
+    agent.target = spy
+    one = np.ones(2, np.float32)
+    batch = Batch(
+        obs=np.zeros((2, 1), np.float32),
+        actions=np.zeros((2, 1), np.float32),
+        rewards=one,
+        next_obs=np.ones((2, 1), np.float32),
+        terminated=np.array([1.0, 0.0], np.float32),
+        truncated=np.array([0.0, 1.0], np.float32),
+        weights=one,
+        indices=np.arange(2),
+    )
+    agent.learn(batch)
+    torch.testing.assert_close(seen["terminated"], torch.tensor([1.0, 0.0]))
+
+
+def test_time_limit_is_stored_as_truncated_not_terminated():
+    agent = TD3Agent(BOX1, ACT1, TD3Config(hidden=(4,), buffer_size=10), device="cpu")
+    agent.observe(np.zeros(1), np.zeros(1), 1.0, np.ones(1), False, True)
+    assert agent.buffer.terminated[0] == 0.0 and agent.buffer.truncated[0] == 1.0
+
+
+# ---- delayed policy and target updates ----------------------------------------------------------
+def _params(module):
+    return [p.detach().clone() for p in module.parameters()]
+
+
+def _filled_agent(policy_delay=2, tau=0.005) -> TD3Agent:
+    cfg = TD3Config(
+        hidden=(8, 8), learning_starts=0, batch_size=4, policy_delay=policy_delay, tau=tau, fused_adam=False
+    )
+    agent = TD3Agent(
+        gym.spaces.Box(-np.inf, np.inf, (3,), np.float32),
+        gym.spaces.Box(-1, 1, (2,), np.float32),
+        cfg,
+        device="cpu",
+        seed=0,
+    )
+    rng = np.random.default_rng(0)
+    for _ in range(16):
+        agent.observe(rng.normal(size=3), rng.uniform(-1, 1, 2), rng.normal(), rng.normal(size=3), False, False)
+    return agent
+
+
+def _same(a, b):
+    return all(torch.equal(x, y) for x, y in zip(a, b))
+
+
+def test_delayed_actor_and_target_updates():
+    agent = _filled_agent(policy_delay=2, tau=0.005)
+    actor0, critic0 = _params(agent.actor), _params(agent.critic)
+    actor_t0, critic_t0 = _params(agent.actor_target), _params(agent.critic_target)
+
+    agent.update(step=1)  # update 1: critics only
+    assert agent.num_updates == 1 and agent.num_actor_updates == 0
+    assert not _same(_params(agent.critic), critic0)
+    assert _same(_params(agent.actor), actor0)
+    assert _same(_params(agent.actor_target), actor_t0) and _same(_params(agent.critic_target), critic_t0)
+
+    agent.update(step=2)  # update 2: critics, then the actor, then theta' <- tau theta + (1 - tau) theta'
+    assert agent.num_updates == 2 and agent.num_actor_updates == 1
+    assert not _same(_params(agent.actor), actor0)
+    for tgt, old, new in zip(_params(agent.critic_target), critic_t0, _params(agent.critic)):
+        torch.testing.assert_close(tgt, old + 0.005 * (new - old))
+    for tgt, old, new in zip(_params(agent.actor_target), actor_t0, _params(agent.actor)):
+        torch.testing.assert_close(tgt, old + 0.005 * (new - old))
+
+    actor2 = _params(agent.actor)
+    agent.update(step=3)  # update 3: critics only again
+    assert _same(_params(agent.actor), actor2) and agent.num_actor_updates == 1
+
+
+def test_policy_delay_one_updates_the_actor_every_time():
+    agent = _filled_agent(policy_delay=1)
+    actor0 = _params(agent.actor)
+    agent.update(step=1)
+    assert agent.num_actor_updates == 1 and not _same(_params(agent.actor), actor0)
+
+
+def test_no_update_during_the_random_start_phase():
+    cfg = TD3Config(hidden=(4,), learning_starts=5, batch_size=2)
+    agent = TD3Agent(BOX1, ACT1, cfg, device="cpu")
+    for step in range(1, 5):
+        a = agent.act(np.zeros(1))
+        assert ACT1.contains(a)
+        agent.observe(np.zeros(1), a, 0.0, np.zeros(1), False, False)
+        assert agent.update(step) is None and agent.num_updates == 0
+    agent.observe(np.zeros(1), np.zeros(1), 0.0, np.zeros(1), False, False)
+    agent.update(5)
+    assert agent.num_updates == 1
+
+
+def test_update_reports_averaged_losses_every_log_interval():
+    agent = _filled_agent()
+    agent.config.log_interval = 2
+    assert agent.update(1) is None
+    out = agent.update(2)
+    assert set(out) == {"loss/critic", "q/mean", "loss/actor"} and all(math.isfinite(v) for v in out.values())
+
+
+# ---- bad input fails clearly --------------------------------------------------------------------
+def test_bad_config_and_spaces_fail_clearly():
+    with pytest.raises(ValueError, match=r"tau must be in \(0, 1\]"):
+        TD3Config(tau=0.0).validate()
+    with pytest.raises(ValueError, match="policy_delay must be an integer >= 1"):
+        TD3Agent(BOX1, ACT1, TD3Config(policy_delay=0), device="cpu")
+    with pytest.raises(ValueError, match="1-D Box action space"):
+        TD3Agent(BOX1, gym.spaces.Discrete(3), device="cpu")
+    with pytest.raises(ValueError, match="bounded action box"):
+        TD3Agent(BOX1, gym.spaces.Box(-np.inf, np.inf, (1,), np.float32), device="cpu")
+
+
+# ---- checkpoints --------------------------------------------------------------------------------
+def test_checkpoint_round_trip(tmp_path):
+    from seeklib.agents import load_agent
+    from seeklib.checkpoint import save_checkpoint
+
+    agent = _filled_agent()
+    agent.update(1)
+    agent.update(2)
+    save_checkpoint(tmp_path / "checkpoint.pt", agent.checkpoint())
+    loaded = load_agent(tmp_path, device="cpu")
+    assert isinstance(loaded, TD3Agent) and loaded.num_updates == 2 and loaded.num_actor_updates == 1
+    obs = np.array([0.1, -0.2, 0.3], np.float32)
+    np.testing.assert_array_equal(loaded.act(obs, explore=False), agent.act(obs, explore=False))
+    assert loaded.config == agent.config
+
+
+def test_make_agent_registry_builds_td3():
+    from seeklib.agents import make_agent
+
+    agent = make_agent("td3", BOX1, ACT1, device="cpu", hidden=(4,), learning_starts=3)
+    assert isinstance(agent, TD3Agent) and agent.config.learning_starts == 3
+
+
+def test_resume_ends_with_the_same_steps_and_no_lost_rows(tmp_path):
+    import pandas as pd
+
+    from seeklib.train import train
+
+    def make(train: bool = True):
+        return gym.make("Pendulum-v1")
+
+    def fresh():
+        return TD3Agent(
+            make().observation_space,
+            make().action_space,
+            TD3Config(hidden=(16,), learning_starts=50, batch_size=16),
+            device="cpu",
+            seed=0,
+        )
+
+    run = tmp_path / "run"
+    train(fresh(), make, 400, run, eval_every=100, eval_episodes=1, progress=False, log_every=50, _stop_at=250)
+    out = train(fresh(), make, 400, run, eval_every=100, eval_episodes=1, progress=False, log_every=50, resume=True)
+    assert out["step"] == 400
+    ev = pd.read_csv(run / "eval.csv")
+    assert list(ev["step"]) == [100, 200, 300, 400]
+
+
+# ---- learning ------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_short_pendulum_run_improves_the_evaluation_return():
+    """6,000 steps (~20 s of CPU): Pendulum-v1 goes from ~-1,350 (untrained) to about -160 (measured)."""
+    from seeklib.train import evaluate, train
+
+    cfg = TD3Config(hidden=(64, 64), batch_size=128, learning_starts=500, actor_lr=1e-3, critic_lr=1e-3, gamma=0.98)
+    env = gym.make("Pendulum-v1")
+    agent = TD3Agent(env.observation_space, env.action_space, cfg, device="cpu", seed=0)
+    before = evaluate(agent, gym.make("Pendulum-v1"), 5)["eval_return_mean"]
+    train(agent, lambda train: gym.make("Pendulum-v1"), 6_000, None, eval_every=0, progress=False, seed=0)
+    after = evaluate(agent, gym.make("Pendulum-v1"), 5)["eval_return_mean"]
+    assert after > before + 500 and after > -600, (before, after)
