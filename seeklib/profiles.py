@@ -76,11 +76,11 @@ BUDGETS["01_experience_replay"] = {
         "workers": 2,
     },
     "report": {
-        "total_steps": 30_000,
+        "total_steps": 20_000,
         "seeds": [0, 1, 2],
         "buffer_sizes": [1_000, 10_000, 100_000],
-        "eval_every": 1_500,
-        "eval_episodes": 10,
+        "eval_every": 2_000,
+        "eval_episodes": 5,
         "learning_starts": 1_000,
         "eps_decay_steps": 10_000,
         "per_buffer_size": 10_000,
@@ -128,10 +128,10 @@ BUDGETS["02_target_networks"] = {
         "workers": 2,
     },
     "report": {
-        "total_steps": 30_000,
+        "total_steps": 20_000,
         "seeds": [0, 1, 2],
-        "eval_every": 1_500,
-        "eval_episodes": 10,
+        "eval_every": 2_000,
+        "eval_episodes": 5,
         "learning_starts": 1_000,
         "eps_decay_steps": 10_000,
         "divergence_updates": 10_000,
@@ -269,10 +269,25 @@ BUDGETS["04_reward_shaping"] = {
 
 # ---- 05_d3qn_atari ------------------------------------------------------------------------------
 BUDGETS["05_d3qn_atari"] = {
-    "smoke": {},
-    "tutorial": {},
-    "report": {},
-    "paper": {},
+    # steps are agent steps (x4 = emulator frames); "agent" overrides D3QNConfig for every game
+    "smoke": {"games": {"PongNoFrameskip-v4": 240, "BreakoutNoFrameskip-v4": 240}, "seeds": [0],
+              "agent": {"num_envs": 2, "buffer_size": 2_000, "learning_starts": 120, "batch_size": 8,
+                        "eps_decay_steps": 200},
+              "eval_every": 240, "eval_episodes": 1, "eval_max_steps": 200, "gif_steps": 30,
+              "ablation": {}},
+    "tutorial": {"games": {"PongNoFrameskip-v4": 30_000, "BreakoutNoFrameskip-v4": 20_000}, "seeds": [0],
+                 "agent": {"learning_starts": 5_000, "eps_decay_steps": 20_000},
+                 "eval_every": 10_000, "eval_episodes": 2, "eval_max_steps": 5_000, "gif_steps": 300,
+                 "ablation": {}},
+    "report": {"games": {"PongNoFrameskip-v4": 500_000, "BreakoutNoFrameskip-v4": 500_000}, "seeds": [0],
+               "agent": {"learning_starts": 10_000, "eps_decay_steps": 50_000},
+               "eval_every": 25_000, "eval_episodes": 5, "eval_max_steps": 27_000, "gif_steps": 1_000,
+               "ablation": {}},
+    "paper": {"games": {"PongNoFrameskip-v4": 5_000_000, "BreakoutNoFrameskip-v4": 5_000_000}, "seeds": [0, 1, 2],
+              "agent": {"buffer_size": 1_000_000, "learning_starts": 50_000},
+              "eval_every": 250_000, "eval_episodes": 10, "eval_max_steps": 27_000, "gif_steps": 2_000,
+              "ablation": {"PongNoFrameskip-v4": {"steps": 1_000_000, "variants": ["no_double", "no_dueling",
+                                                                                 "no_per", "n_step_1"]}}},
 }
 
 # ---- 06_td3_mujoco ------------------------------------------------------------------------------
