@@ -558,11 +558,18 @@ def render(
     return ctx.render
 
 
+def _slug(heading: str) -> str:
+    """The anchor a code host gives a heading (GitHub's rule), so the contents links work in the HTML too."""
+    return re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-")
+
+
 def to_html(markdown: str, title: str = "seeklib report") -> str:
     """A standalone HTML page of the report (tables, math as TeX, MathJax when online)."""
     import mistune
+    from mistune.toc import add_toc_hook
 
     md = mistune.create_markdown(escape=False, plugins=["table", "math", "strikethrough", "footnotes"])
+    add_toc_hook(md, heading_id=lambda token, index: _slug(token["text"]))
     body = md(markdown)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{title}</title>

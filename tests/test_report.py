@@ -177,6 +177,7 @@ def test_build_writes_markdown_html_and_copies_figures(project):
     assert (out / "figures" / "01_curve.png").exists() and (out / "figures" / "01_episode.gif").exists()
     html = (out / "index.html").read_text()
     assert "<table>" in html and '<img src="figures/01_curve.png"' in html
+    assert '<h2 id="6-conclusions">' in html and 'href="#6-conclusions"' in html  # contents links resolve
     readme_before = (project / "report" / "README.md").read_text()
     assert report.build("report", root=project)[-1] == project / "report" / "README.md"
     assert (project / "report" / "README.md").read_text() == readme_before
