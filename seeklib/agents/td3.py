@@ -418,6 +418,89 @@ class TD3Agent:
         return TD3Config()
 
 
+def value_estimate_bias(
+    agent: TD3Agent, env: gym.Env, episodes: int = 5, seed: int = 2_000_000, horizon: int | None = None
+) -> dict[str, float]:
+    """Critic estimate ``Q_1(s, mu(s))`` against the true discounted return of ``mu`` from ``s`` (TD3 paper Fig. 1).
+
+    Runs ``episodes`` noise-free episodes (reset seeds ``seed + i``). At every visited state the Monte-Carlo
+    return ``G_t = sum_k gamma^k r_{t+k}`` is exact when the episode terminated; after a time-limit
+    truncation only states with at least ``horizon`` steps left are kept (default ``3 / (1 - gamma)``, where
+    the missing tail weighs ``gamma^horizon`` < 5 %). Returns ``{"q_estimate", "mc_return", "bias",
+    "states"}`` -- means over the kept states; ``bias = q_estimate - mc_return`` (> 0: overestimation).
+    """
+    gamma = agent.config.gamma
+    horizon = int(round(3 / (1 - gamma))) if horizon is None else int(horizon)
+    q_all, g_all = [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        states, rewards, terminated, truncated = [obs], [], False, False
+        while not (terminated or truncated):
+            obs, r, terminated, truncated, _ = env.step(agent.act(obs, explore=False))
+            rewards.append(float(r))
+            states.append(obs)
+        g, returns = 0.0, np.zeros(len(rewards))
+        for t in range(len(rewards) - 1, -1, -1):
+            g = rewards[t] + gamma * g
+            returns[t] = g
+        keep = len(rewards) if terminated else max(0, len(rewards) - horizon)
+        if keep:
+            q_all.append(agent.q_values(np.stack(states[:keep]))[0])
+            g_all.append(returns[:keep])
+    if not q_all:
+        return {"q_estimate": float("nan"), "mc_return": float("nan"), "bias": float("nan"), "states": 0}
+    q, g = np.concatenate(q_all), np.concatenate(g_all)
+    return {
+        "q_estimate": float(q.mean()),
+        "mc_return": float(g.mean()),
+        "bias": float((q - g).mean()),
+        "states": int(q.size),
+    }
+
+
+def record_frames(agent: TD3Agent, env: gym.Env, max_frames: int = 300, every: int = 2, seed: int = 3_000_000):
+    """RGB frames ``(H, W, 3)`` of one noise-free episode of ``env`` (made with ``render_mode="rgb_array"``),
+    one every ``every`` steps, at most ``max_frames``; also returns the episode return."""
+    obs, _ = env.reset(seed=seed)
+    frames, ret, t, done = [env.render()], 0.0, 0, False
+    while not done and len(frames) < max_frames:
+        obs, r, terminated, truncated, _ = env.step(agent.act(obs, explore=False))
+        ret += float(r)
+        t += 1
+        done = terminated or truncated
+        if t % every == 0:
+            frames.append(env.render())
+    return frames, ret
+
+
+def save_gif(
+    frames,
+    name: str,
+    *,
+    notebook: str,
+    profile: str,
+    seeds=(),
+    metrics: dict | None = None,
+    started: float | None = None,
+    fps: int = 25,
+):
+    """Write ``frames`` as ``<figures_dir>/<name>.gif`` with the same sidecar ``savefig`` writes.
+
+    (The smallest stand-in for a GIF helper in ``seeklib.figures``; it reuses that module's sidecar.)
+    """
+    import imageio.v2 as imageio
+
+    from seeklib.figures import _sidecar, _write_json, figures_dir
+
+    out = figures_dir(profile)
+    gif = out / f"{name}.gif"
+    tmp = out / f".{name}.tmp.gif"
+    imageio.mimsave(tmp, [np.asarray(f) for f in frames], duration=1.0 / fps, loop=0)
+    tmp.replace(gif)
+    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
+    return gif
+
+
 def parameter_count(module: nn.Module) -> int:
     """Number of trainable scalars in ``module``."""
     return sum(p.numel() for p in module.parameters())
