@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import importlib
 import sys
 from pathlib import Path
 
@@ -23,11 +22,14 @@ class _Parser(argparse.ArgumentParser):
 
 
 def default_algo(env_id: str, env: gym.Env) -> str:
-    from seeklib.envs import SOURCE_SEEKING_ID
+    from seeklib.envs import SOURCE_SEEKING_ID, is_atari
 
     if env_id == SOURCE_SEEKING_ID:
         return "ddpg"
-    return "d3qn" if isinstance(env.action_space, gym.spaces.Discrete) else "td3"
+    if isinstance(env.action_space, gym.spaces.Discrete):
+        # D3QN's networks are the seed's Atari convolutions; vector-observation games get the plain DQN
+        return "d3qn" if is_atari(env_id) else "dqn"
+    return "td3"
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -56,9 +58,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run_dir", default=None, help="default runs/<env>__<algo>__<seed>")
     p.add_argument("--resume", action="store_true", help="continue from run_dir/checkpoint.pt")
     p.add_argument("--device", default="auto", choices=list(DEVICES))
-    p.add_argument("--eval_every", type=int, default=5_000, help="steps between evaluations (seed 004: 5,000)")
+    p.add_argument(
+        "--eval_every",
+        type=int,
+        default=None,
+        help="steps between evaluations (default 5,000 as seed 004; D3QN on Atari: 50,000)",
+    )
     p.add_argument("--eval_episodes", type=int, default=10, help="noise-free episodes per evaluation")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="agent config overrides")
+    p.add_argument(
+        "--env_kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="environment arguments, e.g. obs_mode=image reward=eq17",
+    )
     p.add_argument("--no_progress", action="store_true", help="no progress bar")
     return p
 
@@ -67,18 +81,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     import seeklib  # noqa: F401  (registers the environments)
-    from seeklib.agents import ALGOS, make_agent
-    from seeklib.envs import check_env_id, make_env
+    from seeklib.agents import make_agent
+    from seeklib.envs import check_env_id, is_atari, make_env
     from seeklib.train import train
 
     try:
         check_env_id(args.env_name)
         overrides = parse_overrides(args.set)
+        env_kwargs = parse_overrides(args.env_kwargs)
     except ValueError as err:
         parser.error(str(err))
     if args.total_steps is not None and args.total_steps < 1:
         parser.error(f"--total_steps must be a positive number of steps, got {args.total_steps}")
-    probe = make_env(args.env_name, train=True)
+    try:
+        probe = make_env(args.env_name, train=True, **env_kwargs)
+    except (ValueError, TypeError) as err:
+        parser.error(f"bad --env_kwargs for {args.env_name}: {err}")
     algo = args.algo or default_algo(args.env_name, probe)
     run_dir = Path(args.run_dir or f"runs/{args.env_name.replace('/', '_')}__{algo}__{args.seed}")
     try:
@@ -89,20 +107,36 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(err))
     probe.close()
     total_steps = args.total_steps or getattr(agent.config, "total_steps", None) or 1_000_000
-    module = importlib.import_module(ALGOS[algo][0])
-    train_fn = getattr(module, "train_fn", None) or train  # an agent may bring a faster loop of its own
-    result = train_fn(
-        agent,
-        lambda train: make_env(args.env_name, train=train),
-        total_steps,
-        run_dir,
-        eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes,
-        seed=args.seed,
-        resume=args.resume,
-        progress=not args.no_progress,
-        extra_config={"env_name": args.env_name},
-    )
+    if algo == "d3qn":  # vectorised ALE loop of its own (several games stepped together in C++)
+        from seeklib.agents.d3qn import train_d3qn
+
+        if not is_atari(args.env_name):
+            parser.error(f"d3qn trains on ALE games only, got {args.env_name!r}; use --algo dqn for it")
+        result = train_d3qn(
+            args.env_name,
+            total_steps,
+            run_dir,
+            seed=args.seed,
+            config=agent.config,
+            device=args.device,
+            eval_every=args.eval_every or 50_000,
+            eval_episodes=args.eval_episodes,
+            resume=args.resume,
+            progress=not args.no_progress,
+        )
+    else:
+        result = train(
+            agent,
+            lambda train: make_env(args.env_name, train=train, **env_kwargs),
+            total_steps,
+            run_dir,
+            eval_every=args.eval_every or 5_000,
+            eval_episodes=args.eval_episodes,
+            seed=args.seed,
+            resume=args.resume,
+            progress=not args.no_progress,
+            extra_config={"env_name": args.env_name, "env_kwargs": env_kwargs},
+        )
     ev = result.get("last_eval") or {}
     print(
         f"{algo} on {args.env_name}: {result['step']} steps, {result['episodes']} episodes, "

@@ -82,3 +82,15 @@ def test_savefig_writes_sidecar_outside_figures_unless_report(tmp_path, monkeypa
     assert res == tmp_path / "figures" / "01_experience_replay.json"
     with pytest.raises(ValueError, match="valid profiles"):
         figures.savefig(fig, "x", notebook="n", profile="fast")
+
+
+def test_default_algo_by_action_space():
+    import gymnasium as gym
+
+    import seeklib  # noqa: F401
+    from seeklib.run import default_algo
+
+    assert default_algo("CartPole-v1", gym.make("CartPole-v1")) == "dqn"
+    assert default_algo("Pendulum-v1", gym.make("Pendulum-v1")) == "td3"
+    assert default_algo("PongNoFrameskip-v4", gym.make("PongNoFrameskip-v4")) == "d3qn"
+    assert default_algo("seeklib/SourceSeeking-v0", None) == "ddpg"
