@@ -191,6 +191,9 @@ def test_bad_profile_fails_clearly(project, capsys):
 def test_committed_files_pass_the_available_check(monkeypatch):
     """The check CI runs: every committed figure and results file has report-profile provenance."""
     monkeypatch.delenv("SEEKLIB_ROOT", raising=False)
-    with report.committed_tree(REPO) as head:  # HEAD, not files a running notebook is writing right now
-        problems, _ = report.check(head, available=True)
+    if not (REPO / ".git").exists():  # an exported tree: check the files as they are
+        problems, _ = report.check(REPO, available=True)
+    else:
+        with report.committed_tree(REPO) as head:  # HEAD, not files a running notebook is writing right now
+            problems, _ = report.check(head, available=True)
     assert problems == [], "\n".join(problems)
