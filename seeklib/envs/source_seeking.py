@@ -119,6 +119,22 @@ class SourceSeekingEnv(gym.Env):
     ``collision``, ``out_of_area``, ``position`` (3,), ``velocity`` (3,), ``yaw``, ``step``, ``max_steps``,
     ``reward_terms`` (dict). They are for evaluation and plotting; a policy must not read them.
 
+    ## Evaluation
+
+    ``seeklib.envs.baselines`` holds the held-out forests (``reset(seed=HELD_OUT_SEED + i)``, ``HELD_OUT_SEED =
+    10_000``, i < 100; train on other seeds), ``evaluate_policy`` and the two baselines. Measured on those 100
+    forests with the defaults: the scripted signal-only searcher finds the person in 96 % (4 % crashes into
+    thin trunks its 16 rays missed; 18.5 s mean flight), random flight in 0 % (notebook 00 re-measures).
+
+    ## Implementation notes
+
+    Trunks collide as exact cylinders and are drawn as square posts (TinyRenderer draws a 12-triangle box
+    about 3x faster than pybullet's cylinder); the ground collides as a plane and is painted into the
+    camera's background with the sky, below and above the horizon. Tree bodies are created once per env
+    (``make_tree_bank``) and moved at every reset. pybullet's collision check and rays are skipped when no
+    trunk, ground or canopy is within reach (``TrunkGrid``: an exact broad phase; ``prune_checks=False``
+    turns it off, and a test checks both give identical episodes).
+
     ## Arguments
 
     ``gymnasium.make("seeklib/SourceSeeking-v0", obs_mode="state", reward="shaped", render_mode=None,
@@ -319,6 +335,8 @@ class SourceSeekingEnv(gym.Env):
         self._start = list(self._pos)
         self._p.resetBasePositionAndOrientation(self._drone, self._pos, yaw_quaternion(self._yaw))
         self._map_base = None
+        self._trail: np.ndarray | None = None
+        self._trail_drawn = 0
 
         half = f.size / 2
         corners = np.array([[sx * half, sy * half, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0, self.ceiling)])
@@ -542,19 +560,28 @@ class SourceSeekingEnv(gym.Env):
             img[np.abs(np.sqrt(rr) - self.success_radius) < 0.35] = (220, 60, 40)
             img[rr <= 1.0] = (240, 30, 20)
             self._map_base = img
-            self._map_grid = (wx, wy)
         img = self._map_base.copy()
 
         def to_px(x, y):
             return int((x + f.size / 2) * scale), int((f.size / 2 - y) * scale)
 
-        traj = self.trajectory
-        for a, b in zip(traj[:-1], traj[1:]):
-            n = max(2, int(np.linalg.norm(b[:2] - a[:2]) * scale * 2))
-            for t in np.linspace(0, 1, n):
-                c, r = to_px(*(a[:2] + t * (b[:2] - a[:2])))
-                if 0 <= r < px and 0 <= c < px:
-                    img[max(r - 1, 0) : r + 1, max(c - 1, 0) : c + 1] = (250, 220, 40)
+        # the trail is drawn incrementally: only the segments flown since the last render
+        if self._trail is None or self._trail_drawn > len(self._trajectory):
+            self._trail = np.zeros((px, px), dtype=bool)
+            self._trail_drawn = 1
+        traj = self._trajectory
+        for k in range(max(self._trail_drawn, 1), len(traj)):
+            a, b = np.asarray(traj[k - 1][:2]), np.asarray(traj[k][:2])
+            n = max(2, int(np.linalg.norm(b - a) * scale * 2))
+            pts = a + np.linspace(0, 1, n)[:, None] * (b - a)
+            cols = ((pts[:, 0] + f.size / 2) * scale).astype(int)
+            rows = ((f.size / 2 - pts[:, 1]) * scale).astype(int)
+            ok = (rows >= 0) & (rows < px) & (cols >= 0) & (cols < px)
+            for dr in (-1, 0):
+                for dc in (-1, 0):
+                    self._trail[np.clip(rows[ok] + dr, 0, px - 1), np.clip(cols[ok] + dc, 0, px - 1)] = True
+        self._trail_drawn = len(traj)
+        img[self._trail] = (250, 220, 40)
         c0, r0 = to_px(*self._start[:2])
         img[max(r0 - 3, 0) : r0 + 4, max(c0 - 3, 0) : c0 + 4] = (40, 80, 230)
         c, r = to_px(*self._pos[:2])
