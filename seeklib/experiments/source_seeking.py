@@ -59,6 +59,10 @@ FIXED_CONFIG: dict[str, Any] = {
 }
 
 
+#: The observation of the fixed setting: the state vector plus ``GradientFeature``.
+FIXED_ENV: dict[str, Any] = {"grad_feature": True}
+
+
 class VisitRecorder(gym.Wrapper):
     """Record every position of the drone in a source-aligned frame during training.
 
