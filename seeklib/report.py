@@ -103,6 +103,12 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
         "03_ou_noise": "The OU noise of eq. 9-12 in the standard form and in the seed's form",
         "03_episode_frames": "An episode of the trained drone",
     },
+    "05_d3qn_atari": {
+        "05_d3qn_atari_frames": "One state of Breakout: a stack of four 84×84 frames",
+        "05_d3qn_atari_epsilon": "Exploration schedules: the seed's learning mode and a modern one",
+        "05_d3qn_atari_curves": "D3QN on Pong and Breakout: training return and evaluation score",
+        "05_d3qn_atari_play": "The trained agent playing",
+    },
     "04_reward_shaping": {
         "04_fig5_eq16_episode_return": "Reward vs training iterations, reward eq. 16 (the seed's figure 5)",
         "04_fig6_eq16_loss_actor": "Policy loss vs training iterations, reward eq. 16 (the seed's figure 6)",
@@ -254,6 +260,8 @@ def format_value(v: Any, kind: str = "num") -> str | None:
         if is_number(v.get("std")):
             s += f" ± {_num(v['std'], kind)}"
         return s
+    if isinstance(v, dict) and v and all(is_number(x) for x in v.values()):  # one number per task
+        return "; ".join(f"{k}: {_num(x, kind)}" for k, x in v.items())
     if isinstance(v, str) and v:
         return v
     return None
@@ -300,7 +308,8 @@ class ReportContext:
             self._results[stem] = read_json(self.source / f"{stem}.json")
         return self._results[stem]
 
-    def value(self, lesson: str, name: str) -> Any:
+    def value(self, lesson: str, name: str, key: str | None = None) -> Any:
+        """The raw value of a required metric; ``key`` picks one entry of a per-task dict (``frames`` per game)."""
         stem = lesson_of(lesson)
         if name not in REQUIRED_METRICS[stem]:
             raise KeyError(
@@ -308,7 +317,10 @@ class ReportContext:
                 f"(listed: {', '.join(REQUIRED_METRICS[stem]) or 'none'}); add it there"
             )
         res = self.results(stem)
-        return None if res is None else (res.get("metrics") or {}).get(name)
+        v = None if res is None else (res.get("metrics") or {}).get(name)
+        if key is not None and isinstance(v, dict):
+            return v.get(key)
+        return v
 
     def _missing(self, stem: str, name: str) -> str:
         if (stem, name) not in self.render.missing_metrics:
@@ -316,10 +328,14 @@ class ReportContext:
         return MISSING
 
     # -- template functions --------------------------------------------------------------------------
-    def metric(self, lesson: str, name: str) -> str:
-        """One required metric, printed; *not yet measured* when no results file gives it."""
+    def metric(self, lesson: str, name: str, key: str | None = None) -> str:
+        """One required metric, printed; *not yet measured* when no results file gives it.
+
+        ``key`` picks one entry when the value is a dict per task (``metric("05", "frames", "PongNoFrameskip-v4")``);
+        a plain number serves every key.
+        """
         stem = lesson_of(lesson)
-        text = format_value(self.value(stem, name), REQUIRED_METRICS[stem][name])
+        text = format_value(self.value(stem, name, key), REQUIRED_METRICS[stem][name])
         return text if text is not None else self._missing(stem, name)
 
     def figure(self, name: str, caption: str = "") -> str:
@@ -409,7 +425,8 @@ class ReportContext:
     def comparison_table(self) -> str:
         """This project's results beside the seeds' and the published anchors, each with its budget."""
         steps = self.metric("06", "steps")
-        frames = self.metric("05", "frames")
+        frames_pong = self.metric("05", "frames", "PongNoFrameskip-v4")
+        frames_breakout = self.metric("05", "frames", "BreakoutNoFrameskip-v4")
         ddpg_03 = f"{self.metric('03', 'total_steps')} steps"
         ddpg_04 = f"{self.metric('04', 'total_steps')} steps"
         ddpg_04_image = f"{self.metric('04', 'image_steps')} steps"
@@ -417,9 +434,9 @@ class ReportContext:
         rows = [
             ("Hopper-v5", "TD3", ("06", "hopper_eval_return"), f"{steps} steps", "hopper", "hopper"),
             ("Humanoid-v5", "TD3", ("06", "humanoid_eval_return"), f"{steps} steps", "humanoid", "humanoid"),
-            ("PongNoFrameskip-v4", "D3QN", ("05", "pong_eval_return"), f"{frames} frames", "pong", "pong"),
-            ("BreakoutNoFrameskip-v4", "D3QN", ("05", "breakout_eval_return"), f"{frames} frames", "breakout",
-             "breakout"),
+            ("PongNoFrameskip-v4", "D3QN", ("05", "pong_eval_return"), f"{frames_pong} frames", "pong", "pong"),
+            ("BreakoutNoFrameskip-v4", "D3QN", ("05", "breakout_eval_return"), f"{frames_breakout} frames",
+             "breakout", "breakout"),
             ("SourceSeeking-v0, reward eq. 6", "DDPG, seed's setting", ("03", "success_rate"), ddpg_03,
              "source_seeking", None),
             ("SourceSeeking-v0, state obs.", "DDPG + fixes", ("04", "success_rate_state"), ddpg_04,

@@ -72,6 +72,8 @@ def test_format_value():
     assert report.format_value([1.0, 3.0], "return") == "2.0 ± 1.4 (n = 2)"
     assert report.format_value({"mean": 0.5, "std": 0.1}, "pct") == "50 % ± 10 %"
     assert report.format_value([0, 1, 2], "seeds") == "3 seeds (0, 1, 2)"
+    assert report.format_value({"Pong": 2e6, "Breakout": 1e6}, "int") == "Pong: 2,000,000; Breakout: 1,000,000"
+    assert report.format_value({"Pong": 2e6, "Breakout": None}, "int") is None
     assert report.format_value(None, "pct") is None
     assert report.format_value(float("nan")) is None
     assert report.format_value(True) is None
