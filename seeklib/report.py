@@ -748,10 +748,14 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
         elif meta.get("profile") != "report":
             problems.append(f"animation {gif}: made in profile {meta.get('profile')!r}, not 'report'")
 
-    # every committed figure, used or not, must have a report-profile sidecar
+    # every committed figure, used or not, must have a report-profile sidecar; every JSON file is a sidecar or
+    # a lesson's results file
     for png in sorted(fig_dir.glob("*.png")):
         if png.stem not in result.figures_used:
             problems += _sidecar_problems(png.with_suffix(".json"), f"figure {png.stem} (unused)")
+    for js in sorted(fig_dir.glob("*.json")):
+        if js.stem not in REQUIRED_METRICS and not js.with_suffix(".png").exists():
+            problems.append(f"figures/{js.name}: neither a figure's sidecar (no {js.stem}.png) nor a lesson's results")
 
     # the committed Markdown must be what the template and the committed results give
     readme = root / "report" / "README.md"

@@ -128,8 +128,20 @@ def test_available_mode_checks_only_committed_lessons(project):
     assert report.main(["check"]) == 1 and report.main(["check", "--available"]) == 0
 
 
-@pytest.mark.parametrize("defect", ["no_sidecar", "tutorial_figure", "tutorial_results", "stale_readme",
-                                    "bad_json", "orphan_png", "required_figure_missing", "gif_unnamed"])  # fmt: skip
+DEFECTS = {  # defect -> what the check must say
+    "no_sidecar": "no sidecar 03_curve.json",
+    "tutorial_figure": "figure 03_curve: made in profile 'tutorial'",
+    "tutorial_results": "03_ddpg_source_seeking results: made in profile 'tutorial'",
+    "stale_readme": "report/README.md is stale",
+    "bad_json": "not valid JSON",
+    "orphan_png": "figure 99_stray (unused): no sidecar",
+    "orphan_json": "figures/03_curve.json: neither a figure's sidecar",
+    "required_figure_missing": "figures/03_fig3_policy_loss.png is missing",
+    "gif_unnamed": "animation 03_episode.gif: no sidecar of its lesson names it",
+}
+
+
+@pytest.mark.parametrize("defect", DEFECTS)
 def test_provenance_defects_fail(project, defect):
     fig = full(project)
     if defect == "no_sidecar":
@@ -144,6 +156,8 @@ def test_provenance_defects_fail(project, defect):
         (fig / "03_curve.json").write_text("{not json")
     elif defect == "orphan_png":
         (fig / "99_stray.png").write_bytes(PNG)
+    elif defect == "orphan_json":
+        (fig / "03_curve.png").unlink()
     elif defect == "gif_unnamed":
         (fig / "03_frames.json").write_text(json.dumps(sidecar("03_ddpg_source_seeking", {})))
     elif defect == "required_figure_missing":
@@ -154,7 +168,7 @@ def test_provenance_defects_fail(project, defect):
         except ValueError:
             pass
     problems, _ = report.check(project, available=True)
-    assert problems, defect
+    assert any(DEFECTS[defect] in p for p in problems), problems
     assert report.main(["check", "--available"]) == 1
 
 
