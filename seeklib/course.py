@@ -122,8 +122,13 @@ def locate_failure(source_nb: Path, executed_nb: Path) -> tuple[int | None, str 
     except Exception:  # noqa: BLE001 - no executed copy (papermill never started): nothing to locate
         return None, None, None
     source = nbformat.read(source_nb, as_version=4)
-    ids = {cell.get("id"): i for i, cell in enumerate(source.cells)}
+    ids = {cell.get("id"): i for i, cell in enumerate(source.cells) if cell.get("id")}
+    position = -1  # the index among cells papermill did not add, for notebooks without cell ids
     for cell in executed.cells:
+        tags = cell.metadata.get("tags", [])
+        if "injected-parameters" in tags or "papermill-error-cell-tag" in tags:
+            continue
+        position += 1
         meta = cell.metadata.get("papermill", {})
         failed = meta.get("exception") or meta.get("status") == "running"
         error = None
@@ -133,7 +138,7 @@ def locate_failure(source_nb: Path, executed_nb: Path) -> tuple[int | None, str 
                 error = f"{out.get('ename')}: {out.get('evalue')}".strip()
         if not failed or cell.cell_type != "code":
             continue
-        index = ids.get(cell.get("id"))
+        index = ids.get(cell.get("id"), position)
         if meta.get("status") == "running" and error is None:
             error = "still running when the time limit was reached"
         return index, _first_line(cell.source), error

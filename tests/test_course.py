@@ -116,3 +116,27 @@ def test_bad_arguments_fail_at_once(tmp_path, capsys):
     assert "valid profiles: smoke, tutorial, report, paper" in capsys.readouterr().err
     assert course.main(["--profile", "smoke", "--only", "09", "--notebooks", str(tmp_path)]) == 2
     assert course.main(["--profile", "smoke", "--timeout", "0", "--notebooks", str(tmp_path)]) == 2
+
+
+def test_locate_failure_without_a_kernel(tmp_path):
+    """The failing cell is found in papermill's output: by id, else by position past papermill's own cells."""
+    src = notebook(tmp_path / "00_x.ipynb", "a = 1", "b = 2")  # cells: markdown 0, parameters 1, 2, 3
+    executed = nbformat.read(src, as_version=4)
+    injected = nbformat.v4.new_code_cell('profile = "smoke"')
+    injected.metadata["tags"] = ["injected-parameters"]
+    banner = nbformat.v4.new_markdown_cell("An Exception was encountered")
+    banner.metadata["tags"] = ["papermill-error-cell-tag"]
+    executed.cells[2:2] = [injected]
+    executed.cells.insert(0, banner)
+    executed.cells[-1].outputs = [nbformat.v4.new_output("error", ename="KeyError", evalue="'b'", traceback=[])]
+    out = tmp_path / "out.ipynb"
+    nbformat.write(executed, out)
+    assert course.locate_failure(src, out) == (3, "b = 2", "KeyError: 'b'")
+    for cell in executed.cells:  # an old notebook without cell ids: the position still counts right
+        cell.pop("id", None)
+    executed.cells[-1].outputs = []
+    executed.cells[-1].metadata["papermill"] = {"status": "running"}
+    executed.nbformat_minor = 4
+    nbformat.write(executed, out)
+    assert course.locate_failure(src, out) == (3, "b = 2", "still running when the time limit was reached")
+    assert course.locate_failure(src, tmp_path / "missing.ipynb") == (None, None, None)
