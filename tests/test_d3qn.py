@@ -114,7 +114,7 @@ def test_train_d3qn_writes_run_dir_and_resumes(tmp_path):
         learning_starts=200,
         batch_size=8,
         eval_episodes=1,
-        bf16=False,
+        precision="fp32",
         progress=False,
         device="cpu",
     )

@@ -13,7 +13,9 @@ the m-step return and gamma^m), Adam's epsilon 1.5e-4 (Hessel et al. 2018), and 
 (linear 1 -> 0.01 over 100k steps) next to the seed's "learning mode" (epsilon = 1 for 50k steps, then a
 linear decrease to the floor 0.1), selectable by ``eps_schedule``.
 
-Speed: bf16 autocast + channels-last convolutions (``bf16``), a frame buffer that stores each frame once and
+Speed: bf16 autocast + channels-last convolutions where the hardware has native bf16 (``precision="auto"``:
+a GPU, or a CPU with AVX-512-BF16 / AMX; on an AVX2-only CPU bf16 is emulated and ~5x *slower*, so "auto"
+stays in fp32 there), a frame buffer that stores each frame once and
 samples with a vectorised sum tree, and ``train_d3qn`` -- a training loop over ale-py's C++ vector env that
 acts for ``num_envs`` games with one batched forward pass.
 """
@@ -42,6 +44,24 @@ from seeklib.nets.atari import DuelingQNetwork
 from seeklib.targets import hard_update
 
 EPS_SCHEDULES = ("modern", "seed")
+PRECISIONS = ("auto", "bf16", "fp32")
+
+
+def native_bf16(device: torch.device) -> bool:
+    """True where bf16 matmuls/convolutions run in hardware: CUDA, or a CPU with AVX-512-BF16 or AMX.
+
+    Measured on an AVX2-only EPYC: the batch-32 update took ~5x longer under bf16 autocast than in fp32
+    (emulated bf16); on AMX CPUs it is ~2x faster (NOTES.md).
+    """
+    if device.type == "cuda":
+        return True
+    try:
+        flags = open("/proc/cpuinfo").read()
+    except OSError:
+        return False
+    return any(f in flags for f in (" avx512_bf16", " amx_bf16"))
+
+
 SEED_EPS_HOLD_STEPS = 50_000  # seed 004, modification 3: epsilon = 1 for the first 50,000 steps
 SEED_EPS_FLOOR = 0.1  # ... then decreasing step by step, never below 0.1
 
@@ -57,7 +77,7 @@ class D3QNConfig:
     buffer_size: int = 100_000  # replay capacity in frames (~transitions); 1M takes 7.1 GB
     learning_starts: int = 20_000  # agent steps of pure exploration before the first update
     train_freq: int = 4  # agent steps per gradient update (replay ratio 1/train_freq)
-    target_period: int = 2_000  # gradient updates between hard copies online -> target
+    target_period: int = 1_000  # gradient updates between hard copies online -> target (4,000 agent steps)
     n_step: int = 3  # n of the n-step return (1 = the seed's one-step target)
     double: bool = True  # Double DQN target (online net selects, target net evaluates)
     dueling: bool = True  # dueling head Q = V + A - mean A; False = the Nature-DQN head
@@ -72,7 +92,7 @@ class D3QNConfig:
     eps_end: float = 0.01  # "modern": final epsilon
     eps_decay_steps: int = 100_000  # agent steps of the linear decrease (both schedules)
     hidden: int = 512  # width of each dueling stream's hidden layer
-    bf16: bool = True  # bf16 autocast + channels-last convolutions (about 2x faster updates on AMX CPUs)
+    precision: str = "auto"  # "auto" | "bf16" (autocast + channels-last) | "fp32"; auto = bf16 where native
     num_envs: int = 4  # games stepped together by train_d3qn (one batched forward pass to act)
 
     def __post_init__(self):
@@ -83,6 +103,8 @@ class D3QNConfig:
         for name in ("batch_size", "train_freq", "target_period", "n_step", "num_envs", "eps_decay_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {self.precision!r}; valid: {', '.join(PRECISIONS)}")
         if self.buffer_size < 4 * (4 + self.n_step) * self.num_envs:
             raise ValueError(f"buffer_size {self.buffer_size} is too small for num_envs={self.num_envs}")
 
@@ -167,8 +189,9 @@ class D3QNAgent(CheckpointMixin):
         torch.manual_seed(seed)
         cfg = self.config
         self.q = DuelingQNetwork(self.n_actions, cfg.hidden, cfg.dueling, obs_space.shape[0]).to(self.device)
-        self.q.torso.channels_last = cfg.bf16
-        if cfg.bf16:
+        self.bf16 = cfg.precision == "bf16" or (cfg.precision == "auto" and native_bf16(self.device))
+        self.q.torso.channels_last = self.bf16
+        if self.bf16:
             self.q = self.q.to(memory_format=torch.channels_last)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
@@ -207,7 +230,7 @@ class D3QNAgent(CheckpointMixin):
         x = torch.as_tensor(np.asarray(obs), device=self.device)
         if x.dim() == 3:
             x = x.unsqueeze(0)
-        with autocast_context(self.device, self.config.bf16):
+        with autocast_context(self.device, self.bf16):
             return self.q(x).float().cpu().numpy()
 
     def act_batch(self, obs, explore: bool = True) -> np.ndarray:
@@ -261,7 +284,7 @@ class D3QNAgent(CheckpointMixin):
         """One gradient step on a sampled batch (the whole update; equations in the module docstring)."""
         cfg = self.config
         b = self.replay.sample(cfg.batch_size).to_torch(self.device)
-        with autocast_context(self.device, cfg.bf16):
+        with autocast_context(self.device, self.bf16):
             q_all = self.q(b.obs)
             with torch.no_grad():
                 q_next_target = self.q_target(b.next_obs).float()
@@ -357,6 +380,7 @@ def train_d3qn(
     device: str = "auto",
     eval_every: int = 50_000,
     eval_episodes: int = 10,
+    eval_max_steps: int = 27_000,
     resume: bool = False,
     log_every: int = 1_000,
     progress: bool = True,
@@ -372,6 +396,7 @@ def train_d3qn(
         seed: seeds torch/numpy, the networks and the games' resets.
         config: ``D3QNConfig``; ``overrides`` (field=value) replace its fields, unknown names fail clearly.
         eval_every: agent steps between evaluations of ``eval_episodes`` full games (0: only at the end).
+        eval_max_steps: cap on the agent steps of one evaluation game (27,000 = 108,000 frames).
         resume: continue from ``run_dir/checkpoint.pt`` (nets, optimiser, counters; the buffer is refilled).
         log_every: agent steps between rows of averaged losses.
         agent: continue training this agent instead of building one.
@@ -501,7 +526,7 @@ def train_d3qn(
             if step >= next_eval or step >= total_steps:
                 next_eval += eval_every if eval_every else 0
                 if eval_episodes:
-                    last_eval = evaluate_atari(agent, env_id, eval_episodes)
+                    last_eval = evaluate_atari(agent, env_id, eval_episodes, max_steps=eval_max_steps)
                     if logger:
                         logger.log_eval(step, **last_eval)
                 checkpoint()
@@ -521,3 +546,33 @@ def train_d3qn(
         "last_eval": last_eval,
         "returns": returns,
     }
+
+
+def record_gif(
+    agent: D3QNAgent, env_id: str, path: str | Path, steps: int = 1_000, seed: int = 2_000_000, fps: int = 30
+) -> dict[str, float]:
+    """Play one greedy game (evaluation variant) for at most ``steps`` agent steps and save the agent's view.
+
+    The frames are the 84x84 grayscale observations the network sees, upscaled 2x. Returns the score and the
+    number of steps played.
+    """
+    import imageio.v2 as imageio
+
+    from seeklib.envs.atari import make_atari
+
+    env = make_atari(env_id, train=False, render_mode="rgb_array")
+    obs, _ = env.reset(seed=seed)
+    frames, score, played = [env.render()], 0.0, 0
+    for _ in range(steps):
+        obs, r, te, tr, _ = env.step(agent.act(obs, explore=False))
+        score += r
+        played += 1
+        frames.append(env.render())
+        if te or tr:
+            break
+    env.close()
+    big = [np.kron(f, np.ones((2, 2, 1), np.uint8)) for f in frames]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimsave(path, big, duration=1.0 / fps, loop=0)
+    return {"score": score, "steps": played}
