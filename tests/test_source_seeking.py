@@ -431,3 +431,48 @@ def test_backdrop_horizon_row():
     tilted = backdrop(64, 64, pitch=math.atan(0.15), fov_deg=90.0)  # looking down: horizon moves up
     rows_ground = int(np.sum(tilted[2, :, 0] < 150))
     assert rows_ground == 64 - int(np.ceil((1 - 0.15) * 32 - 0.5))
+
+
+def test_observation_does_not_leak_the_source():
+    """Moving the person changes only the signal entries of the observation, for the same flight."""
+    actions = np.random.default_rng(5).uniform(-1, 1, size=(30, 3)).astype(np.float32)
+    obs_runs = []
+    for shift in (0.0, 7.0):
+        e = SourceSeekingEnv()
+        e.reset(seed=8)
+        e._source[0] += shift  # move the person 7 m east (the forest is otherwise the same)
+        out = []
+        for a in actions:
+            obs, _, te, tr, _ = e.step(a)
+            out.append(obs)
+            if te or tr:
+                break
+        obs_runs.append(np.array(out))
+        slices = e.obs_slices
+        e.close()
+    a, b = obs_runs
+    n = min(len(a), len(b))
+    signal = np.zeros(a.shape[1], dtype=bool)
+    signal[slices["log_signal"]] = True
+    signal[slices["dlog_signal_x100"]] = True
+    np.testing.assert_array_equal(a[:n, ~signal], b[:n, ~signal])
+    assert not np.allclose(a[:n, signal], b[:n, signal])
+
+
+def test_reset_without_seed_draws_new_forests(env):
+    env.reset(seed=0)
+    first = env.forest.source.copy()
+    env.reset()
+    assert not np.allclose(env.forest.source, first)
+
+
+def test_bad_tree_density():
+    with pytest.raises(ValueError, match="tree_density must be in"):
+        SourceSeekingEnv(tree_density=-0.1)
+
+
+def test_close_twice():
+    e = SourceSeekingEnv()
+    e.reset(seed=0)
+    e.close()
+    e.close()

@@ -215,6 +215,10 @@ class SourceSeekingEnv(gym.Env):
                           ("alpha", alpha), ("ray_range", ray_range)]:  # fmt: skip
             if not (np.isfinite(val) and val > 0):
                 raise ValueError(f"{name} must be a positive number, got {val!r}")
+        if not (0.0 <= tree_density <= 0.05):
+            raise ValueError(
+                f"tree_density must be in [0, 0.05] trees/m^2 (trunks stand >= 3 m apart), got {tree_density!r}"
+            )
         if not (0.0 <= signal_noise < 1.0):
             raise ValueError(f"signal_noise must be in [0, 1), got {signal_noise!r}")
         if int(image_size) < 8:
