@@ -12,8 +12,9 @@
     sidecar ``.json``, or was made in a profile other than ``report``; when a results file
     ``figures/NN_notebook.json`` is missing, was made in another profile, or lacks a metric the report reads;
     and when ``report/README.md`` is not what the template and the committed results give. ``--available``
-    checks only the lessons whose results file is committed (CI runs this while lessons are still landing);
-    without it every lesson must be there, and the check lists everything missing. ``--committed`` checks
+    checks only the lessons whose results file is committed (CI runs this while lessons are still landing) and
+    only notes a stale ``report/README.md``; without it every lesson must be there, the README must be
+    current, and the check lists everything missing. ``--committed`` checks
     ``figures/`` and ``report/`` as committed at ``HEAD`` (what CI sees), not the working tree.
 
 Every metric the report reads is named once, in ``REQUIRED_METRICS`` below; the template can read no other
@@ -762,8 +763,10 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
     if not readme.exists():
         problems.append("report/README.md is missing; run `python -m seeklib.report build --profile report`")
     elif readme.read_text() != result.markdown:
-        problems.append("report/README.md is stale (it differs from the template rendered with figures/); "
-                        "run `python -m seeklib.report readme`")  # fmt: skip
+        stale = ("report/README.md is stale (it differs from the template rendered with figures/); "
+                 "run `python -m seeklib.report readme`")  # fmt: skip
+        # While lessons land one by one, a figure committed without the rebuilt report is a note, not a failure.
+        (notes if available else problems).append(stale)
     if not available:
         for stem, name in result.missing_metrics:
             msg = f"{stem}: metric {name!r} not yet measured"

@@ -167,9 +167,14 @@ def test_provenance_defects_fail(project, defect):
             report.write_readme(project)
         except ValueError:
             pass
-    problems, _ = report.check(project, available=True)
+    problems, notes = report.check(project)
     assert any(DEFECTS[defect] in p for p in problems), problems
-    assert report.main(["check", "--available"]) == 1
+    assert report.main(["check"]) == 1
+    problems, notes = report.check(project, available=True)
+    if defect == "stale_readme":  # while lessons land, a stale README is only noted
+        assert problems == [] and any(DEFECTS[defect] in n for n in notes)
+    else:
+        assert any(DEFECTS[defect] in p for p in problems), problems
 
 
 def test_template_cannot_read_an_unlisted_metric(project):
