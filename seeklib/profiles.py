@@ -176,11 +176,11 @@ BUDGETS["03_ddpg_source_seeking"] = {
         "gif_frames": 120,
     },
     "report": {
-        "total_steps": 30_000,
+        "total_steps": 20_000,
         "learning_starts": 2_000,
         "seeds": [0, 1, 2],
         "eval_forests": 100,
-        "epoch_updates": 94,
+        "epoch_updates": 60,
         "image_updates": 30,
         "image_size": 64,
         "gif_frames": 300,
@@ -198,8 +198,9 @@ BUDGETS["03_ddpg_source_seeking"] = {
 }
 
 # ---- 04_reward_shaping --------------------------------------------------------------------------
-# Every variant trains total_steps and is measured on variant_forests held-out forests; the best setting on
-# eval_forests over all seeds. Image mode has its own, honestly small, budget (listing nets on one CPU core).
+# Every variant trains total_steps, keeps its best snapshot on select_forests validation forests (checked every
+# select_every steps) and is measured on variant_forests held-out forests; the best setting on eval_forests
+# over all seeds. Image mode has its own, honestly small, budget (listing nets on one CPU core).
 BUDGETS["04_reward_shaping"] = {
     "smoke": {
         "total_steps": 100,
@@ -216,6 +217,8 @@ BUDGETS["04_reward_shaping"] = {
         "image_buffer": 1_000,
         "image_train_freq": 4,
         "image_forests": 1,
+        "select_every": 100,
+        "select_forests": 1,
     },
     "tutorial": {
         "total_steps": 4_000,
@@ -232,9 +235,11 @@ BUDGETS["04_reward_shaping"] = {
         "image_buffer": 5_000,
         "image_train_freq": 4,
         "image_forests": 2,
+        "select_every": 1000,
+        "select_forests": 5,
     },
     "report": {
-        "total_steps": 30_000,
+        "total_steps": 20_000,
         "learning_starts": 2_000,
         "seeds": [0, 1, 2],
         "variant_forests": 20,
@@ -248,6 +253,8 @@ BUDGETS["04_reward_shaping"] = {
         "image_buffer": 20_000,
         "image_train_freq": 4,
         "image_forests": 20,
+        "select_every": 2500,
+        "select_forests": 20,
     },
     "paper": {
         "total_steps": 200_000,
@@ -264,6 +271,8 @@ BUDGETS["04_reward_shaping"] = {
         "image_buffer": 100_000,
         "image_train_freq": 1,
         "image_forests": 100,
+        "select_every": 10000,
+        "select_forests": 50,
     },
 }
 
