@@ -59,6 +59,9 @@ FIXED_CONFIG: dict[str, Any] = {
 }
 
 
+#: Validation forests for model selection: disjoint from the held-out ``HELD_OUT_SEED + i`` (i < 100).
+VALIDATION_SEED = 20_000
+
 #: The observation of the fixed setting: the state vector plus ``GradientFeature``.
 FIXED_ENV: dict[str, Any] = {"grad_feature": True}
 
@@ -223,6 +226,7 @@ def train_run(
 def held_out_success(
     agent,
     *,
+    seed: int | None = None,
     obs_mode: str = "state",
     reward: str = "shaped",
     forests: int = 100,
@@ -234,14 +238,19 @@ def held_out_success(
     The same forests as the scripted baseline (``seeklib.envs.baselines.evaluate_policy``). Training resets use
     the run's seed once and then the env's own generator, never these seeds. Returns ``success_rate``,
     ``collision_rate``, ``out_of_area_rate``, ``timeout_rate``, ``mean_steps``, ``mean_final_distance``,
-    ``eval_return_mean``, ``eval_return_std`` and ``eval_length_mean``.
+    ``eval_return_mean``, ``eval_return_std`` and ``eval_length_mean``. ``seed`` replaces ``HELD_OUT_SEED``
+    (``VALIDATION_SEED`` for model selection).
     """
     from seeklib.envs.baselines import evaluate_policy
 
     env = env_factory(obs_mode, reward, **(env_kwargs or {}))(train=False)
     try:
         res = evaluate_policy(
-            lambda obs: agent.act(obs, explore=False), forests, seed=HELD_OUT_SEED, env=env, progress=progress
+            lambda obs: agent.act(obs, explore=False),
+            forests,
+            seed=HELD_OUT_SEED if seed is None else seed,
+            env=env,
+            progress=progress,
         )
     finally:
         env.close()
@@ -350,36 +359,64 @@ def run_variant(
     record_visits: bool = False,
     env_kwargs: dict | None = None,
     progress: bool = True,
+    select_every: int = 0,
+    select_forests: int = 20,
 ) -> dict[str, Any]:
     """Train (or resume a finished run of) one configuration, then measure it on ``forests`` held-out forests.
 
     The run lives in ``root/<name>_s<seed>``; the held-out result is cached in ``heldout.json`` there and the
-    visits in ``visits.npy``, so re-executing a notebook reuses finished runs. Returns ``train_run``'s dict
-    plus ``heldout`` (see ``held_out_success``), ``q`` (``q_magnitudes``) and ``name``, ``seed``.
+    visits in ``visits.npy``, so re-executing a notebook reuses finished runs.
+
+    ``select_every > 0`` adds *model selection*: training stops every ``select_every`` steps, the noise-free
+    policy is scored on ``select_forests`` **validation** forests (``VALIDATION_SEED + i``, disjoint from the
+    held-out ones), the best snapshot is kept as ``best.pt`` (loadable with ``seeklib.load_agent``), and the
+    held-out measurement uses it. DDPG's policy quality swings during training; selecting on validation forests
+    and testing on others keeps the held-out number honest.
+
+    Returns ``train_run``'s dict plus ``heldout`` (``held_out_success``), ``q`` (``q_magnitudes``), ``selection``
+    (``[(step, validation success, mean return)]``), ``name``, ``seed``.
     """
     import json
 
+    from seeklib.checkpoint import load_checkpoint, save_checkpoint
+
     run_dir = Path(root) / f"{name}_s{seed}"
-    out = train_run(
-        config,
-        run_dir=run_dir,
-        total_steps=total_steps,
-        seed=seed,
-        obs_mode=obs_mode,
-        reward=reward,
-        algo=algo,
-        record_visits=record_visits,
-        env_kwargs=env_kwargs,
-        resume=True,
-        progress=progress,
-    )
+    kw = dict(config=config, run_dir=run_dir, seed=seed, obs_mode=obs_mode, reward=reward, algo=algo,
+              record_visits=record_visits, env_kwargs=env_kwargs, resume=True, progress=progress)  # fmt: skip
+    selection: list = []
+    sel_path = run_dir / "selection.json"
+    if select_every > 0:
+        selection = json.loads(sel_path.read_text()) if sel_path.exists() else []
+        done = {int(row[0]) for row in selection}
+        visits, start = [], 0
+        for end in [*range(select_every, total_steps, select_every), total_steps]:
+            out = train_run(total_steps=end, **kw)
+            if len(out["visits"]) > 1:
+                out["visits"][:, 0] += start  # the recorder counts from 0 in every chunk
+                visits.append(out["visits"])
+            start = end
+            if end in done:
+                continue
+            val = held_out_success(out["agent"], obs_mode=obs_mode, reward=reward, forests=select_forests,
+                                   env_kwargs=env_kwargs, seed=VALIDATION_SEED)  # fmt: skip
+            score = (val["success_rate"], val["eval_return_mean"])
+            if not selection or score > max((r[1], r[2]) for r in selection):
+                save_checkpoint(run_dir / "best.pt", {**out["agent"].checkpoint(), "train": {"step": end}})
+            selection.append([end, *score])
+            sel_path.write_text(json.dumps(selection))
+        if visits:
+            out["visits"] = np.concatenate(visits)
+        out["agent"].load_state_dict(load_checkpoint(run_dir / "best.pt")["state"])
+    else:
+        out = train_run(total_steps=total_steps, **kw)
+    out["selection"] = selection
     visits_path = run_dir / "visits.npy"
     if record_visits and len(out["visits"]) > 1:
         np.save(visits_path, out["visits"])
     elif visits_path.exists():
         out["visits"] = np.load(visits_path)
     cache = run_dir / "heldout.json"
-    key = f"{forests}:{total_steps}"
+    key = f"{forests}:{total_steps}:{select_every}"
     cached = json.loads(cache.read_text()) if cache.exists() else {}
     if key not in cached:
         cached[key] = held_out_success(
