@@ -10,6 +10,12 @@ report gives the median over rounds and the ratio within each round.
 The plain reference (``PlainTD3``) is CleanRL's ``td3_continuous_action.py`` in miniature: two separate
 ``nn.Sequential`` critics, ``torch.optim.Adam`` with its defaults, a Python loop over parameters for the
 soft update, a numpy ring buffer, the losses read with ``.item()`` only when logged (every 100 steps).
+
+Steps per CPU-second are printed too: on a machine shared with other jobs they say what each loop costs
+independently of what else runs. Measured and left out: ``torch.compile`` of the critic and actor losses
+took 163 s to compile here and ran an update in 21.9 ms against 20.1 ms eager, so it does not pay on this
+CPU. Both loops spend most of their time in the 256x256 matrix products (about 11.5 of them per env step,
+~41 GFLOP/s on one AVX2 core), which no change of Python bookkeeping can remove: that bounds the speed-up.
 """
 
 from __future__ import annotations
@@ -131,10 +137,10 @@ class Loop:
         self.obs, _ = env.reset(seed=seed)
         self.step_count = 0
 
-    def run(self, n: int) -> float:
-        """``n`` env steps (act, step, store, update); returns the wall time in seconds."""
+    def run(self, n: int) -> tuple[float, float]:
+        """``n`` env steps (act, step, store, update); returns (wall, CPU) seconds of this process."""
         agent, env = self.agent, self.env
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             action = agent.act(self.obs)
             next_obs, reward, terminated, truncated, _ = env.step(action)
@@ -147,7 +153,7 @@ class Loop:
             self.obs = next_obs
             if terminated or truncated:
                 self.obs, _ = env.reset()
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -182,11 +188,15 @@ def main(argv: list[str] | None = None) -> dict:
         loop.run(args.learning_starts + 50)
 
     times: dict[str, list[float]] = {"plain": [], "seeklib": []}
+    cpu: dict[str, list[float]] = {"plain": [], "seeklib": []}
     for r in range(args.rounds):
         order = ("plain", "seeklib") if r % 2 == 0 else ("seeklib", "plain")
         for name in order:
-            times[name].append(args.steps / loops[name].run(args.steps))
+            wall, cpu_s = loops[name].run(args.steps)
+            times[name].append(args.steps / wall)
+            cpu[name].append(args.steps / cpu_s)
     med = {k: statistics.median(v) for k, v in times.items()}
+    med_cpu = {k: statistics.median(v) for k, v in cpu.items()}
     paired = [f / p for f, p in zip(times["seeklib"], times["plain"])]
     print(
         f"env {args.env}, torch {torch.__version__}, {torch.get_num_threads()} thread(s), "
@@ -195,13 +205,18 @@ def main(argv: list[str] | None = None) -> dict:
     for name in ("plain", "seeklib"):
         print(
             f"  {name:8s} loop: {med[name]:7.1f} env steps/s (median; rounds: "
-            f"{', '.join(f'{x:.0f}' for x in times[name])})"
+            f"{', '.join(f'{x:.0f}' for x in times[name])}); {med_cpu[name]:7.1f} steps per CPU-second"
         )
     print(
         f"  speed-up: {med['seeklib'] / med['plain']:.2f}x (ratio of medians); per round "
         f"{', '.join(f'{x:.2f}' for x in paired)}"
     )
+    print(
+        f"  speed-up in CPU time (what the loop costs, whatever else runs on the machine): "
+        f"{med_cpu['seeklib'] / med_cpu['plain']:.2f}x"
+    )
     result = {
+        "cpu_speedup": med_cpu["seeklib"] / med_cpu["plain"],
         "plain_steps_per_s": med["plain"],
         "seeklib_steps_per_s": med["seeklib"],
         "speedup": med["seeklib"] / med["plain"],
