@@ -71,3 +71,19 @@ def test_gradient_feature_appends_a_unit_direction():
     assert env.observation_space.contains(obs)
     assert np.linalg.norm(obs[-3:-1]) == pytest.approx(1.0, abs=1e-4)
     env.close()
+
+
+def test_run_variant_keeps_the_best_validation_snapshot(tmp_path):
+    from seeklib.agents import load_agent
+    from seeklib.experiments import source_seeking as ss
+
+    cfg = {**ss.FIXED_CONFIG, "learning_starts": 64, "hidden": [16]}
+    kw = dict(root=tmp_path, total_steps=160, forests=1, env_kwargs=ss.FIXED_ENV, progress=False, select_every=80,
+              select_forests=1)  # fmt: skip
+    out = ss.run_variant("t", cfg, **kw)
+    assert [row[0] for row in out["selection"]] == [80, 160]
+    assert load_agent(tmp_path / "t_s0" / "best.pt", device="cpu").algo == "ddpg"
+    again = ss.run_variant("t", cfg, **kw)  # finished: nothing retrained, the cached measurement comes back
+    assert again["selection"] == out["selection"]
+    for key in ("success_rate", "eval_return_mean", "mean_steps"):
+        assert again["heldout"][key] == out["heldout"][key]
