@@ -13,7 +13,9 @@ per 4 agent steps, after the same warm-up. They differ only in engineering:
 | fp32 NCHW convolutions                            | bf16 autocast + channels-last (oneDNN / AMX)           |
 
 It prints agent steps per second of both loops side by side, their ratio, and the time of one update
-(sample excluded) at batch 32 in fp32, fp32 channels-last and bf16 channels-last.
+(sample excluded) at batch 32: plain fp32, with the fused Adam kernel, channels-last, and bf16 autocast.
+bf16 only pays on CPUs with native bf16 (AMX / AVX-512-BF16); on AVX2 it is emulated and slower, which is
+why ``D3QNConfig(precision="auto")`` checks the CPU first.
 """
 
 from __future__ import annotations
@@ -91,50 +93,10 @@ def seeklib_loop(env_id: str, steps: int, warmup: int, num_envs: int, seed: int 
     )
     out = train_d3qn(env_id, warmup, None, **common)
     agent = out["agent"]
+    updates_before = agent.updates
     t0 = time.perf_counter()
-    out2 = train_d3qn(env_id, steps, None, agent=agent, **{**common, "learning_starts": 0})
-    return steps / (time.perf_counter() - t0), out2["agent"].updates - out["agent"].updates
-
-
-def _one_update(q, q_t, opt, o, a, bf16: bool) -> None:
-    from seeklib.device import autocast_context
-
-    with autocast_context(torch.device("cpu"), bf16):
-        qa = q(o).float().gather(1, a).squeeze(1)
-        with torch.no_grad():
-            y = q_t(o).float().max(1).values + q(o).float().mean(1)
-    loss = F.huber_loss(qa, y)
-    opt.zero_grad()
-    loss.backward()
-    opt.step()
-
-
-def update_times(repeats: int = 20) -> dict[str, float]:
-    """ms per update (forward online + target, backward, Adam) at batch 32, per precision/layout."""
-    from seeklib.nets.atari import DuelingQNetwork
-
-    out = {}
-    for name, cl, bf16 in (
-        ("fp32", False, False),
-        ("fp32 channels-last", True, False),
-        ("bf16 channels-last", True, True),
-    ):
-        torch.manual_seed(0)
-        q, q_t = DuelingQNetwork(6), DuelingQNetwork(6)
-        q.torso.channels_last = q_t.torso.channels_last = cl
-        if cl:
-            q, q_t = q.to(memory_format=torch.channels_last), q_t.to(memory_format=torch.channels_last)
-        opt = torch.optim.Adam(q.parameters(), lr=1e-4)
-        o = torch.randint(0, 256, (32, 4, 84, 84), dtype=torch.uint8)
-        a = torch.randint(0, 6, (32, 1))
-
-        for _ in range(3):
-            _one_update(q, q_t, opt, o, a, bf16)
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            _one_update(q, q_t, opt, o, a, bf16)
-        out[name] = (time.perf_counter() - t0) / repeats * 1000
-    return out
+    train_d3qn(env_id, steps, None, agent=agent, **common)
+    return steps / (time.perf_counter() - t0), agent.updates - updates_before
 
 
 def main() -> None:
@@ -151,7 +113,9 @@ def main() -> None:
         f"torch {torch.__version__}, {args.threads} thread(s), env {args.env}, {args.steps} timed steps, "
         f"os.getloadavg()={os.getloadavg()[0]:.2f} (other load skews absolute numbers, not who wins)"
     )
-    ut = update_times()
+    from seeklib.agents.d3qn import update_timings
+
+    ut = update_timings()
     print("update time per batch of 32 (ms):  " + ",  ".join(f"{k}: {v:.1f}" for k, v in ut.items()))
     plain = plain_fp32_loop(args.env, args.steps, args.warmup)
     ours, updates = seeklib_loop(args.env, args.steps, args.warmup, args.num_envs)

@@ -194,7 +194,10 @@ class D3QNAgent(CheckpointMixin):
         if self.bf16:
             self.q = self.q.to(memory_format=torch.channels_last)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
+        try:  # the fused kernel updates all 3.3M parameters in one pass (a few ms less per update on a CPU)
+            self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, eps=cfg.adam_eps, fused=True)
+        except (RuntimeError, TypeError):
+            self.optimizer = torch.optim.Adam(self.q.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
         self.rng = np.random.default_rng(seed)
         self.replay: FrameReplayBuffer | None = None
         self.env_steps = 0  # transitions observed (drives epsilon)
@@ -265,18 +268,22 @@ class D3QNAgent(CheckpointMixin):
         pass
 
     # ------------------------------------------------------------------ learning
-    def ready(self, step: int) -> bool:
-        """True once ``learning_starts`` steps have passed and the buffer can fill a few batches."""
+    def ready(self) -> bool:
+        """True once ``learning_starts`` transitions were observed and the buffer can fill a few batches.
+
+        After a resume the counters say "learning" but the buffer is empty: it refills
+        ``min(learning_starts, 5000)`` transitions first.
+        """
         min_fill = min(self.config.learning_starts, 5_000)
         return (
-            step >= self.config.learning_starts
+            self.env_steps >= self.config.learning_starts
             and self.replay is not None
             and len(self.replay) >= max(self.config.batch_size, min_fill)
         )
 
     def update(self, step: int) -> dict[str, float] | None:
         """Called once per agent step by ``seeklib.train.train``: learn every ``train_freq`` steps."""
-        if step % self.config.train_freq != 0 or not self.ready(step):
+        if step % self.config.train_freq != 0 or not self.ready():
             return None
         return self.learn()
 
@@ -424,7 +431,8 @@ def train_d3qn(
     if agent is None:
         agent = D3QNAgent(obs_space, venv.single_action_space, config, device=device, seed=seed)
     config = agent.config
-    agent.make_replay(n)
+    if agent.replay is None or agent.replay.n_envs != n:  # a given agent keeps its replay
+        agent.make_replay(n)
     run_dir = Path(run_dir) if run_dir is not None else None
     step, episodes = 0, 0
     logger = None
@@ -447,9 +455,6 @@ def train_d3qn(
         logger = RunLogger(run_dir, run_config, resume=resume)
         if resume:
             logger.truncate_after(step)
-    # a resumed run refills the buffer for learning_starts steps before it learns again
-    learn_from = step + config.learning_starts if step else config.learning_starts
-
     def checkpoint() -> None:
         if run_dir is not None:
             payload = agent.checkpoint()
@@ -503,7 +508,7 @@ def train_d3qn(
             force_fire = life_lost & ~game_over
             lives = new_lives.copy()
             obs = next_obs
-            if step >= learn_from and agent.ready(step):
+            if agent.ready():
                 credit += n / config.train_freq
                 while credit >= 1.0:
                     credit -= 1.0
@@ -576,3 +581,51 @@ def record_gif(
     path.parent.mkdir(parents=True, exist_ok=True)
     imageio.mimsave(path, big, duration=1.0 / fps, loop=0)
     return {"score": score, "steps": played}
+
+
+def update_timings(repeats: int = 10, batch_size: int = 32, n_actions: int = 6) -> dict[str, float]:
+    """Milliseconds of one D3QN-sized update (3 forward passes, backward, Adam) per numerical set-up.
+
+    Rows: plain fp32 with torch's default Adam; fp32 with the fused Adam kernel; fp32 channels-last; bf16
+    autocast + channels-last. Random uint8 batches; the sampling is not included.
+    """
+    out = {}
+    cpu = torch.device("cpu")
+    for name, channels_last, bf16, fused in (
+        ("fp32", False, False, False),
+        ("fp32 + fused Adam", False, False, True),
+        ("fp32 channels-last + fused Adam", True, False, True),
+        ("bf16 channels-last + fused Adam", True, True, True),
+    ):
+        torch.manual_seed(0)
+        q, q_t = DuelingQNetwork(n_actions), DuelingQNetwork(n_actions)
+        q.torso.channels_last = q_t.torso.channels_last = channels_last
+        if channels_last:
+            q, q_t = q.to(memory_format=torch.channels_last), q_t.to(memory_format=torch.channels_last)
+        opt = torch.optim.Adam(q.parameters(), lr=1e-4, fused=fused)
+        o = torch.randint(0, 256, (batch_size, 4, 84, 84), dtype=torch.uint8)
+        a = torch.randint(0, n_actions, (batch_size, 1))
+
+        def one_update(q=q, q_t=q_t, opt=opt, o=o, a=a, bf16=bf16):
+            with autocast_context(cpu, bf16):
+                qa = q(o).float().gather(1, a).squeeze(1)
+                with torch.no_grad():
+                    y = double_dqn_targets(
+                        torch.zeros(len(o)),
+                        torch.zeros(len(o)),
+                        torch.full((len(o),), 0.99),
+                        q(o).float(),
+                        q_t(o).float(),
+                    )
+            loss = F.huber_loss(qa, y)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        for _ in range(2):
+            one_update()
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            one_update()
+        out[name] = (time.perf_counter() - t0) / repeats * 1000
+    return out
