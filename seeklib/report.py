@@ -104,6 +104,11 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
         "03_ou_noise": "The OU noise of eq. 9-12 in the standard form and in the seed's form",
         "03_episode_frames": "An episode of the trained drone",
     },
+    "06_td3_mujoco": {
+        "06_overestimation": "Overestimation of Q against Monte-Carlo returns on Hopper: DDPG and TD3",
+        "06_td3_learning_curves": "TD3 on Hopper and Humanoid: training and evaluation return over seeds",
+        "06_td3_frames": "The trained TD3 agents",
+    },
     "05_d3qn_atari": {
         "05_d3qn_atari_frames": "One state of Breakout: a stack of four 84×84 frames",
         "05_d3qn_atari_epsilon": "Exploration schedules: the seed's learning mode and a modern one",
@@ -202,7 +207,14 @@ def read_json(path: Path) -> dict[str, Any] | None:
 
 
 def gif_sidecar(source: Path, filename: str) -> dict | None:
-    """The sidecar of the lesson's figures whose metrics name the GIF ``filename`` (a GIF has no own sidecar)."""
+    """A GIF's provenance: its own sidecar ``NN_name.json`` beside ``NN_name.gif`` when there is one, else the
+    sidecar of a figure of its lesson whose metrics name it (``"gif": "03_episode.gif"``)."""
+    own = Path(source) / (Path(filename).stem + ".json")
+    try:
+        if own.exists():
+            return read_json(own)
+    except ValueError:
+        return None
     for path in sorted(Path(source).glob(f"{filename.split('_', 1)[0]}_*.json")):
         try:
             meta = read_json(path) or {}
@@ -247,8 +259,8 @@ def format_value(v: Any, kind: str = "num") -> str | None:
         return table_markdown(v, pct=kind == "pct_table")
     if kind == "seeds":
         if isinstance(v, list) and v:
-            return f"{len(v)} seeds ({', '.join(str(s) for s in v)})"
-        return f"{v} seeds" if is_number(v) else None
+            return f"{len(v)} seed{'s' if len(v) > 1 else ''} ({', '.join(str(s) for s in v)})"
+        return f"{v} seed{'s' if v != 1 else ''}" if is_number(v) else None
     if is_number(v):
         return _num(v, kind)
     if isinstance(v, list) and v and all(is_number(x) for x in v):
@@ -425,7 +437,8 @@ class ReportContext:
 
     def comparison_table(self) -> str:
         """This project's results beside the seeds' and the published anchors, each with its budget."""
-        steps = self.metric("06", "steps")
+        steps_hopper = self.metric("06", "steps", "Hopper-v5")
+        steps_humanoid = self.metric("06", "steps", "Humanoid-v5")
         frames_pong = self.metric("05", "frames", "PongNoFrameskip-v4")
         frames_breakout = self.metric("05", "frames", "BreakoutNoFrameskip-v4")
         ddpg_03 = f"{self.metric('03', 'total_steps')} steps"
@@ -433,8 +446,9 @@ class ReportContext:
         ddpg_04_image = f"{self.metric('04', 'image_steps')} steps"
         # (task, method, this project's metric, its budget, key into SEED_RESULTS, key into ANCHORS or None)
         rows = [
-            ("Hopper-v5", "TD3", ("06", "hopper_eval_return"), f"{steps} steps", "hopper", "hopper"),
-            ("Humanoid-v5", "TD3", ("06", "humanoid_eval_return"), f"{steps} steps", "humanoid", "humanoid"),
+            ("Hopper-v5", "TD3", ("06", "hopper_eval_return"), f"{steps_hopper} steps", "hopper", "hopper"),
+            ("Humanoid-v5", "TD3", ("06", "humanoid_eval_return"), f"{steps_humanoid} steps", "humanoid",
+             "humanoid"),
             ("PongNoFrameskip-v4", "D3QN", ("05", "pong_eval_return"), f"{frames_pong} frames", "pong", "pong"),
             ("BreakoutNoFrameskip-v4", "D3QN", ("05", "breakout_eval_return"), f"{frames_breakout} frames",
              "breakout", "breakout"),
@@ -745,7 +759,7 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
             continue
         meta = gif_sidecar(fig_dir, gif)
         if meta is None:
-            problems.append(f"animation {gif}: no sidecar of its lesson names it in its metrics")
+            problems.append(f"animation {gif}: no sidecar {Path(gif).stem}.json, and no sidecar of its lesson names it")
         elif meta.get("profile") != "report":
             problems.append(f"animation {gif}: made in profile {meta.get('profile')!r}, not 'report'")
 
@@ -755,8 +769,10 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
         if png.stem not in result.figures_used:
             problems += _sidecar_problems(png.with_suffix(".json"), f"figure {png.stem} (unused)")
     for js in sorted(fig_dir.glob("*.json")):
-        if js.stem not in REQUIRED_METRICS and not js.with_suffix(".png").exists():
-            problems.append(f"figures/{js.name}: neither a figure's sidecar (no {js.stem}.png) nor a lesson's results")
+        if js.stem not in REQUIRED_METRICS and not any(js.with_suffix(x).exists() for x in (".png", ".gif")):
+            problems.append(
+                f"figures/{js.name}: neither a figure's sidecar (no {js.stem}.png or .gif) nor a lesson's results"
+            )
 
     # the committed Markdown must be what the template and the committed results give
     readme = root / "report" / "README.md"

@@ -45,6 +45,8 @@ def write_lesson(fig: Path, stem: str, profile: str = "report", drop: str | None
     (fig / f"{stem[:2]}_episode.gif").write_bytes(b"GIF89a")  # named by the sidecar of its frames figure
     (fig / f"{stem[:2]}_frames.png").write_bytes(PNG)
     (fig / f"{stem[:2]}_frames.json").write_text(json.dumps(sidecar(stem, {"gif": f"{stem[:2]}_episode.gif"}, profile)))
+    (fig / f"{stem[:2]}_hopper.gif").write_bytes(b"GIF89a")  # a GIF with a sidecar of its own
+    (fig / f"{stem[:2]}_hopper.json").write_text(json.dumps(sidecar(stem, {"episode_return": 1.0}, profile)))
 
 
 @pytest.fixture
@@ -72,6 +74,7 @@ def test_format_value():
     assert report.format_value([1.0, 3.0], "return") == "2.0 ± 1.4 (n = 2)"
     assert report.format_value({"mean": 0.5, "std": 0.1}, "pct") == "50 % ± 10 %"
     assert report.format_value([0, 1, 2], "seeds") == "3 seeds (0, 1, 2)"
+    assert report.format_value([0], "seeds") == "1 seed (0)" and report.format_value(5, "seeds") == "5 seeds"
     assert report.format_value({"Pong": 2e6, "Breakout": 1e6}, "int") == "Pong: 2,000,000; Breakout: 1,000,000"
     assert report.format_value({"Pong": 2e6, "Breakout": None}, "int") is None
     assert report.format_value(None, "pct") is None
@@ -137,7 +140,8 @@ DEFECTS = {  # defect -> what the check must say
     "orphan_png": "figure 99_stray (unused): no sidecar",
     "orphan_json": "figures/03_curve.json: neither a figure's sidecar",
     "required_figure_missing": "figures/03_fig3_policy_loss.png is missing",
-    "gif_unnamed": "animation 03_episode.gif: no sidecar of its lesson names it",
+    "gif_unnamed": "animation 03_episode.gif: no sidecar 03_episode.json, and no sidecar of its lesson names it",
+    "gif_own_sidecar_tutorial": "animation 06_hopper.gif: made in profile 'tutorial'",
 }
 
 
@@ -158,6 +162,8 @@ def test_provenance_defects_fail(project, defect):
         (fig / "99_stray.png").write_bytes(PNG)
     elif defect == "orphan_json":
         (fig / "03_curve.png").unlink()
+    elif defect == "gif_own_sidecar_tutorial":
+        (fig / "06_hopper.json").write_text(json.dumps(sidecar("06_td3_mujoco", {}, "tutorial")))
     elif defect == "gif_unnamed":
         (fig / "03_frames.json").write_text(json.dumps(sidecar("03_ddpg_source_seeking", {})))
     elif defect == "required_figure_missing":
