@@ -72,7 +72,7 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                           "cosine_farming": "table", "ou_forms": "table", "ablation": "table"},
     "05_d3qn_atari": {"pong_eval_return": "return", "breakout_eval_return": "return", "frames": "int"},
     "06_td3_mujoco": {"hopper_eval_return": "return", "humanoid_eval_return": "return", "steps": "int",
-                      "seeds": "seeds"},
+                      "seeds": "seeds", "ddpg_final_bias": "num", "td3_final_bias": "num"},
 }  # fmt: skip
 
 # Figures the report must show, per lesson, with their captions (shown first in the lesson's section; every
