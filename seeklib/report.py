@@ -758,8 +758,9 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
         if lesson_of(gif) not in checked:
             continue
         meta = gif_sidecar(fig_dir, gif)
-        if meta is None:
-            problems.append(f"animation {gif}: no sidecar {Path(gif).stem}.json, and no sidecar of its lesson names it")
+        if meta is None:  # GIFs are extras: without any sidecar, a note until the full check
+            msg = f"animation {gif}: no sidecar {Path(gif).stem}.json, and no sidecar of its lesson names it"
+            (notes if available else problems).append(msg)
         elif meta.get("profile") != "report":
             problems.append(f"animation {gif}: made in profile {meta.get('profile')!r}, not 'report'")
 

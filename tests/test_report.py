@@ -177,7 +177,7 @@ def test_provenance_defects_fail(project, defect):
     assert any(DEFECTS[defect] in p for p in problems), problems
     assert report.main(["check"]) == 1
     problems, notes = report.check(project, available=True)
-    if defect == "stale_readme":  # while lessons land, a stale README is only noted
+    if defect in ("stale_readme", "gif_unnamed"):  # while lessons land, these are only noted
         assert problems == [] and any(DEFECTS[defect] in n for n in notes)
     else:
         assert any(DEFECTS[defect] in p for p in problems), problems
