@@ -20,7 +20,8 @@
 Every metric the report reads is named once, in ``REQUIRED_METRICS`` below; the template can read no other
 (it fails at once), and each lesson's results table shows all of them. A value that no results file gives
 renders as *not yet measured* and makes the full check fail. The figures a lesson must show are named in
-``REQUIRED_FIGURES``; every other figure ``figures/NN_*.png`` of the lesson is shown after them.
+``REQUIRED_FIGURES``; every other figure ``figures/NN_*.png`` of the lesson is shown after them, then its GIFs
+(``NN_*.gif``, whose provenance is their own ``NN_name.json`` or a figure sidecar whose metrics name them).
 """
 
 from __future__ import annotations
