@@ -311,3 +311,24 @@ def test_short_pendulum_run_improves_the_evaluation_return():
     train(agent, lambda train: gym.make("Pendulum-v1"), 6_000, None, eval_every=0, progress=False, seed=0)
     after = evaluate(agent, gym.make("Pendulum-v1"), 5)["eval_return_mean"]
     assert after > before + 500 and after > -600, (before, after)
+
+
+def test_flat_parameters_receive_the_gradients_and_match_a_plain_adam_step():
+    """FlatParams: autograd writes into the flat gradient, and one Adam step on the flat tensor equals Adam on
+    the separate parameters."""
+    import copy
+
+    agent = _filled_agent()
+    reference = copy.deepcopy(agent.critic)  # ordinary parameters, own gradients
+    ref_opt = torch.optim.Adam(reference.parameters(), lr=agent.config.critic_lr)
+    obs, actions = torch.randn(4, 3), torch.rand(4, 2) * 2 - 1
+    y = torch.randn(4)
+    agent.critic_update(obs, actions, y)
+    assert agent._critic_flat.grad.abs().sum() > 0
+    flat_ptr = agent._critic_flat.grad.untyped_storage().data_ptr()
+    assert all(p.grad.untyped_storage().data_ptr() == flat_ptr for p in agent.critic.parameters())
+    ref_opt.zero_grad()
+    (reference(obs, actions) - y).square().mean(dim=1).sum().backward()
+    ref_opt.step()
+    for p, q in zip(agent.critic.parameters(), reference.parameters()):
+        torch.testing.assert_close(p, q)

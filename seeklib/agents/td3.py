@@ -160,6 +160,35 @@ def _set_rng_state(rng: np.random.Generator, d: dict) -> None:
     }
 
 
+class FlatParams:
+    """All parameters of ``module`` as views into one flat tensor, with one flat gradient beside it.
+
+    Adam then steps one tensor instead of one per layer, zeroing the gradients is one ``zero_()``, and the
+    soft update of a target is one ``lerp_`` -- the same arithmetic, element for element, with fewer
+    kernel launches. ``module.load_state_dict`` copies into the views, so checkpoints are unchanged.
+    """
+
+    def __init__(self, module: nn.Module, with_grad: bool = True):
+        params = list(module.parameters())
+        self.flat = torch.cat([p.detach().reshape(-1) for p in params])
+        self.grad = torch.zeros_like(self.flat) if with_grad else None
+        offset = 0
+        for p in params:
+            n = p.numel()
+            p.data = self.flat[offset : offset + n].view_as(p)
+            if with_grad:
+                p.grad = self.grad[offset : offset + n].view_as(p)
+            offset += n
+        self.param = nn.Parameter(self.flat, requires_grad=with_grad)  # shares storage with the views
+        if with_grad:
+            self.param.grad = self.grad
+        self.module = nn.Module()  # a one-parameter module, so seeklib.targets.soft_update applies as is
+        self.module.register_parameter("flat", self.param)
+
+    def zero_grad(self) -> None:
+        self.grad.zero_()
+
+
 class TD3Agent:
     """TD3 with the agent protocol of CONTRIBUTING.md.
 
@@ -207,8 +236,12 @@ class TD3Agent:
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         fused = {"fused": True} if cfg.fused_adam else {}
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, **fused)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, **fused)
+        # One flat tensor per net (see FlatParams); the optimisers and the soft updates act on those.
+        self._actor_flat, self._critic_flat = FlatParams(self.actor), FlatParams(self.critic)
+        self._actor_target_flat = FlatParams(self.actor_target, with_grad=False)
+        self._critic_target_flat = FlatParams(self.critic_target, with_grad=False)
+        self.actor_opt = torch.optim.Adam([self._actor_flat.param], lr=cfg.actor_lr, **fused)
+        self.critic_opt = torch.optim.Adam([self._critic_flat.param], lr=cfg.critic_lr, **fused)
 
         dev = self.device
         self._low = torch.as_tensor(self._low_np, device=dev)
@@ -288,7 +321,7 @@ class TD3Agent:
         """One Adam step on ``sum_i mean_B (y - Q_i(s, a))^2``; returns (loss, mean Q) as 0-d tensors."""
         q = self.critic(obs, actions)  # (K, B)
         loss = (q - y).square().mean(dim=1).sum()
-        self.critic_opt.zero_grad(set_to_none=True)
+        self._critic_flat.zero_grad()
         loss.backward()
         self.critic_opt.step()
         return loss.detach(), q.detach().mean()
@@ -296,11 +329,12 @@ class TD3Agent:
     def actor_update(self, obs) -> torch.Tensor:
         """One Adam step on ``-mean_B Q_1(s, mu(s))`` (the deterministic policy gradient), then soft targets."""
         loss = -self.critic.q1(obs, self.actor(obs), detach_params=True).mean()
-        self.actor_opt.zero_grad(set_to_none=True)
+        self._actor_flat.zero_grad()
         loss.backward()
         self.actor_opt.step()
-        soft_update(self.critic_target, self.critic, self.config.tau)
-        soft_update(self.actor_target, self.actor, self.config.tau)
+        # theta' <- tau theta + (1 - tau) theta' (seeklib.targets.soft_update), on the two flat tensors
+        soft_update(self._critic_target_flat.module, self._critic_flat.module, self.config.tau)
+        soft_update(self._actor_target_flat.module, self._actor_flat.module, self.config.tau)
         return loss.detach()
 
     def learn(self, batch) -> None:
