@@ -12,7 +12,8 @@ per 4 agent steps, after the same warm-up. They differ only in engineering:
 | uniform ``np.random.randint`` sampling            | prioritized sampling on the vectorised sum tree, n-step |
 | fp32 NCHW convolutions                            | bf16 autocast + channels-last (oneDNN / AMX)           |
 
-It prints agent steps per second of both loops side by side, their ratio, and the time of one update
+It prints agent steps per second (wall clock, and per CPU second of this process, which other load on a
+shared machine does not distort) of both loops side by side, their ratio, and the time of one update
 (sample excluded) at batch 32: plain fp32, with the fused Adam kernel, channels-last, and bf16 autocast.
 bf16 only pays on CPUs with native bf16 (AMX / AVX-512-BF16); on AVX2 it is emulated and slower, which is
 why ``D3QNConfig(precision="auto")`` checks the CPU first.
@@ -29,8 +30,8 @@ import torch
 import torch.nn.functional as F
 
 
-def plain_fp32_loop(env_id: str, steps: int, warmup: int, seed: int = 0) -> float:
-    """A textbook DQN loop (CleanRL-style) with the same net: returns agent steps/s over ``steps``."""
+def plain_fp32_loop(env_id: str, steps: int, warmup: int, seed: int = 0) -> tuple[float, float]:
+    """A textbook DQN loop (CleanRL-style) with the same net: agent steps per wall second and per CPU second."""
     from seeklib.agents.d3qn import double_dqn_targets
     from seeklib.envs.atari import make_atari
     from seeklib.nets.atari import DuelingQNetwork
@@ -50,7 +51,7 @@ def plain_fp32_loop(env_id: str, steps: int, warmup: int, seed: int = 0) -> floa
     t0 = None
     for t in range(warmup + steps):
         if t == warmup:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
         if rng.random() < 0.1:
             a = int(rng.integers(n_act))
         else:
@@ -73,12 +74,13 @@ def plain_fp32_loop(env_id: str, steps: int, warmup: int, seed: int = 0) -> floa
             loss.backward()
             torch.nn.utils.clip_grad_norm_(q.parameters(), 10.0)
             opt.step()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     env.close()
-    return steps / (time.perf_counter() - t0)
+    return steps / wall, steps / cpu
 
 
-def seeklib_loop(env_id: str, steps: int, warmup: int, num_envs: int, seed: int = 0) -> tuple[float, float]:
-    """``train_d3qn`` itself: steps/s over ``steps`` after ``warmup`` (bf16, PER, n-step, vector env)."""
+def seeklib_loop(env_id: str, steps: int, warmup: int, num_envs: int, seed: int = 0) -> tuple[float, float, int]:
+    """``train_d3qn`` itself after ``warmup``: steps per wall second, per CPU second, and updates taken."""
     from seeklib.agents.d3qn import train_d3qn
 
     common = dict(
@@ -94,9 +96,10 @@ def seeklib_loop(env_id: str, steps: int, warmup: int, num_envs: int, seed: int 
     out = train_d3qn(env_id, warmup, None, **common)
     agent = out["agent"]
     updates_before = agent.updates
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     train_d3qn(env_id, steps, None, agent=agent, **common)
-    return steps / (time.perf_counter() - t0), agent.updates - updates_before
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return steps / wall, steps / cpu, agent.updates - updates_before
 
 
 def main() -> None:
