@@ -74,3 +74,15 @@ def test_vector_env_and_names():
         make_env("PongNoFrameskp-v4", train=True)
     with pytest.raises(ValueError, match="valid: render_mode"):
         make_atari("PongNoFrameskip-v4", train=True, frame_skip=3)
+
+
+@pytest.mark.parametrize("train", [True, False])
+def test_gymnasium_check_env_and_seeding(train):
+    from gymnasium.utils.env_checker import check_env
+
+    env = make_atari("PongNoFrameskip-v4", train=train)
+    check_env(env, skip_render_check=True)
+    a, _ = env.reset(seed=3)
+    b, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(a, b)
+    env.close()
