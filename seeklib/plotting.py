@@ -72,13 +72,19 @@ def plot_band(
     label: str | None = None,
     smooth: int = 1,
     color=None,
+    bounds: tuple[float, float] | None = None,
     **kwargs,
 ):
-    """Draw the mean of ``y`` over runs with a shaded 95 % CI; returns the final mean (or nan)."""
+    """Draw the mean of ``y`` over runs with a shaded 95 % CI; returns the final mean (or nan).
+
+    ``bounds`` clips the band to the values ``y`` can take (CartPole's return lies in [0, 500]): with 3 seeds
+    the Student-t interval is wide and would otherwise reach values no run can have."""
     grid, values = aligned(frames, x, y, smooth=smooth)
     if values.size == 0:
         return float("nan")
     mean, lo, hi = mean_ci(values)
+    if bounds is not None:
+        lo, hi = np.clip(lo, *bounds), np.clip(hi, *bounds)
     n = values.shape[0]
     (line,) = ax.plot(grid, mean, label=f"{label} (n={n})" if label else None, color=color, **kwargs)
     ax.fill_between(grid, lo, hi, alpha=0.2, color=line.get_color(), linewidth=0)
