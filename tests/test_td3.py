@@ -332,3 +332,21 @@ def test_flat_parameters_receive_the_gradients_and_match_a_plain_adam_step():
     ref_opt.step()
     for p, q in zip(agent.critic.parameters(), reference.parameters()):
         torch.testing.assert_close(p, q)
+
+
+def test_per_layer_optimizer_state_converts_to_the_flat_layout():
+    """Checkpoints whose Adam state is per layer (written before the flat parameters) still load."""
+    import copy
+
+    from seeklib.agents.td3 import _flat_optimizer_state
+
+    agent = _filled_agent()
+    net = copy.deepcopy(agent.critic)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    (net(torch.randn(4, 3), torch.rand(4, 2)) ** 2).sum().backward()
+    opt.step()
+    flat = _flat_optimizer_state(opt.state_dict())
+    agent.critic_opt.load_state_dict(flat)
+    got = agent.critic_opt.state_dict()["state"][0]["exp_avg"]
+    want = torch.cat([opt.state[p]["exp_avg"].reshape(-1) for p in net.parameters()])
+    torch.testing.assert_close(got, want)

@@ -160,6 +160,25 @@ def _set_rng_state(rng: np.random.Generator, d: dict) -> None:
     }
 
 
+def _flat_optimizer_state(opt_state: dict) -> dict:
+    """An Adam state over one flat tensor; a state saved per layer (checkpoints written before the
+    parameters were flattened) is concatenated in parameter order, which is the flat tensor's order."""
+    params = opt_state["param_groups"][0]["params"]
+    if len(opt_state["param_groups"]) == 1 and len(params) == 1:
+        return opt_state
+    if len(opt_state["param_groups"]) != 1:
+        raise ValueError("cannot read an optimiser state with several parameter groups; expected one")
+    per = [opt_state["state"].get(i, opt_state["state"].get(str(i))) for i in params]
+    if any(p is None for p in per):  # no step taken yet: nothing to carry over
+        flat_state = {}
+    else:
+        flat_state = {
+            0: {k: (torch.cat([p[k].reshape(-1) for p in per]) if k != "step" else per[0][k]) for k in per[0]}
+        }
+    group = dict(opt_state["param_groups"][0], params=[0])
+    return {"state": flat_state, "param_groups": [group]}
+
+
 class FlatParams:
     """All parameters of ``module`` as views into one flat tensor, with one flat gradient beside it.
 
@@ -407,8 +426,10 @@ class TD3Agent:
         }
 
     def load_state_dict(self, state: dict) -> None:
-        for name in ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt"):
+        for name in ("actor", "critic", "actor_target", "critic_target"):
             getattr(self, name).load_state_dict(state[name])
+        for name in ("actor_opt", "critic_opt"):
+            getattr(self, name).load_state_dict(_flat_optimizer_state(state[name]))
         self.num_steps = int(state["num_steps"])
         self.num_updates = int(state["num_updates"])
         self.num_actor_updates = int(state["num_actor_updates"])
