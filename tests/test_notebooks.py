@@ -46,3 +46,16 @@ def test_notebook_runs_in_smoke(path, tmp_path):
         timeout=900,
     )
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
+
+
+def test_report_builds_from_the_smoke_results():
+    """The rest of the course pipeline in smoke: the report renders from what the notebooks above wrote."""
+    out = subprocess.run(
+        [sys.executable, "-m", "seeklib.report", "build", "--profile", "smoke"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    assert (ROOT / "build" / "report" / "index.html").exists()
