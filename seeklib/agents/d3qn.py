@@ -190,8 +190,9 @@ class D3QNAgent(CheckpointMixin):
         cfg = self.config
         self.q = DuelingQNetwork(self.n_actions, cfg.hidden, cfg.dueling, obs_space.shape[0]).to(self.device)
         self.bf16 = cfg.precision == "bf16" or (cfg.precision == "auto" and native_bf16(self.device))
-        self.q.torso.channels_last = self.bf16
-        if self.bf16:
+        # channels-last (NHWC) convolutions: faster with bf16 on AMX and still ~10 % faster in fp32 on AVX2 (CPU time)
+        self.q.torso.channels_last = self.device.type == "cpu" or self.bf16
+        if self.q.torso.channels_last:
             self.q = self.q.to(memory_format=torch.channels_last)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         try:  # the fused kernel updates all 3.3M parameters in one pass (a few ms less per update on a CPU)
@@ -388,6 +389,7 @@ def train_d3qn(
     eval_every: int = 50_000,
     eval_episodes: int = 10,
     eval_max_steps: int = 27_000,
+    checkpoint_every: int | None = None,
     resume: bool = False,
     log_every: int = 1_000,
     progress: bool = True,
@@ -404,6 +406,7 @@ def train_d3qn(
         config: ``D3QNConfig``; ``overrides`` (field=value) replace its fields, unknown names fail clearly.
         eval_every: agent steps between evaluations of ``eval_episodes`` full games (0: only at the end).
         eval_max_steps: cap on the agent steps of one evaluation game (27,000 = 108,000 frames).
+        checkpoint_every: agent steps between checkpoints (default ``eval_every``); also after each evaluation.
         resume: continue from ``run_dir/checkpoint.pt`` (nets, optimiser, counters; the buffer is refilled).
         log_every: agent steps between rows of averaged losses.
         agent: continue training this agent instead of building one.
@@ -455,6 +458,7 @@ def train_d3qn(
         logger = RunLogger(run_dir, run_config, resume=resume)
         if resume:
             logger.truncate_after(step)
+
     def checkpoint() -> None:
         if run_dir is not None:
             payload = agent.checkpoint()
@@ -471,6 +475,8 @@ def train_d3qn(
     loss_count, credit = 0, 0.0
     last_eval: dict[str, float] = {}
     next_eval = (step // eval_every + 1) * eval_every if eval_every else math.inf
+    checkpoint_every = checkpoint_every or eval_every or 10_000
+    next_ckpt = step + checkpoint_every
     next_log = (step // log_every + 1) * log_every
     start, start_step = time.time(), step
     bar = tqdm(
@@ -535,6 +541,10 @@ def train_d3qn(
                     if logger:
                         logger.log_eval(step, **last_eval)
                 checkpoint()
+                next_ckpt = step + checkpoint_every
+            elif step >= next_ckpt:
+                checkpoint()
+                next_ckpt = step + checkpoint_every
     finally:
         bar.close()
         venv.close()
@@ -587,7 +597,8 @@ def update_timings(repeats: int = 10, batch_size: int = 32, n_actions: int = 6) 
     """Milliseconds of one D3QN-sized update (3 forward passes, backward, Adam) per numerical set-up.
 
     Rows: plain fp32 with torch's default Adam; fp32 with the fused Adam kernel; fp32 channels-last; bf16
-    autocast + channels-last. Random uint8 batches; the sampling is not included.
+    autocast + channels-last. Random uint8 batches; the sampling is not included. Measured in CPU time of this
+    process (with one torch thread that is the compute time, undistorted by other load on a shared machine).
     """
     out = {}
     cpu = torch.device("cpu")
@@ -624,8 +635,8 @@ def update_timings(repeats: int = 10, batch_size: int = 32, n_actions: int = 6) 
 
         for _ in range(2):
             one_update()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(repeats):
             one_update()
-        out[name] = (time.perf_counter() - t0) / repeats * 1000
+        out[name] = (time.process_time() - t0) / repeats * 1000
     return out
