@@ -119,12 +119,16 @@ def main() -> None:
     from seeklib.agents.d3qn import update_timings
 
     ut = update_timings()
-    print("update time per batch of 32 (ms):  " + ",  ".join(f"{k}: {v:.1f}" for k, v in ut.items()))
-    plain = plain_fp32_loop(args.env, args.steps, args.warmup)
-    ours, updates = seeklib_loop(args.env, args.steps, args.warmup, args.num_envs)
+    print("update time per batch of 32 (ms of CPU time):  " + ",  ".join(f"{k}: {v:.1f}" for k, v in ut.items()))
+    plain, plain_cpu = plain_fp32_loop(args.env, args.steps, args.warmup)
+    ours, ours_cpu, updates = seeklib_loop(args.env, args.steps, args.warmup, args.num_envs)
     print(
-        f"whole training loop, agent steps/s:  plain fp32 DQN loop {plain:.1f}  |  seeklib train_d3qn "
-        f"{ours:.1f}  ({updates} updates)  ->  {ours / plain:.2f}x"
+        f"whole training loop, agent steps per wall second:  plain fp32 DQN loop {plain:.1f}  |  seeklib "
+        f"train_d3qn {ours:.1f}  ({updates} updates)  ->  {ours / plain:.2f}x"
+    )
+    print(
+        f"whole training loop, agent steps per CPU second:   plain fp32 DQN loop {plain_cpu:.1f}  |  seeklib "
+        f"train_d3qn {ours_cpu:.1f}  ->  {ours_cpu / plain_cpu:.2f}x  (CPU time: robust to other load)"
     )
 
 
