@@ -36,8 +36,15 @@ def test_ruff_clean():
         pytest.skip("ruff not installed")
     out = subprocess.run([ruff, "check", str(ROOT)], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout[-3000:]
+    out = subprocess.run([ruff, "format", "--check", str(ROOT)], capture_output=True, text=True)
+    assert out.returncode == 0, "run `ruff format .`:\n" + out.stdout[-3000:]
 
 
-def test_notebook_test_fixture_sees_smoke():
-    # the notebook tests set SEEKLIB_PROFILE=smoke; make sure the variable name matches the parameters cell
-    from seeklib.profiles import current_profile  # noqa: F401
+def test_current_profile_reads_the_environment(monkeypatch):
+    from seeklib.profiles import current_profile
+
+    monkeypatch.setenv("SEEKLIB_PROFILE", "smoke")
+    assert current_profile() == "smoke"
+    monkeypatch.setenv("SEEKLIB_PROFILE", "fast")
+    with pytest.raises(ValueError, match="valid profiles"):
+        current_profile()
