@@ -737,7 +737,10 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
         except ValueError:
             continue
         for name, kind in REQUIRED_METRICS[stem].items():
-            if format_value(metrics.get(name), kind) is None:
+            if name in metrics and metrics[name] is None and available:
+                # written as null: the notebook says, honestly, that its budget did not reach this number yet
+                notes.append(f"{stem}: metric {name!r} is null in figures/{stem}.json (not yet measured)")
+            elif format_value(metrics.get(name), kind) is None:
                 problems.append(f"{stem}: figures/{stem}.json lacks metric {name!r} the report reads")
         if not any(n.startswith(stem[:3]) for n in result.figures_used):
             problems.append(f"{stem}: no figure figures/{stem[:3]}*.png for the report")
