@@ -279,24 +279,48 @@ BUDGETS["04_reward_shaping"] = {
 # ---- 05_d3qn_atari ------------------------------------------------------------------------------
 BUDGETS["05_d3qn_atari"] = {
     # steps are agent steps (x4 = emulator frames); "agent" overrides D3QNConfig for every game
-    "smoke": {"games": {"PongNoFrameskip-v4": 240, "BreakoutNoFrameskip-v4": 240}, "seeds": [0],
-              "agent": {"num_envs": 2, "buffer_size": 2_000, "learning_starts": 120, "batch_size": 8,
-                        "eps_decay_steps": 200},
-              "eval_every": 240, "eval_episodes": 1, "eval_max_steps": 200, "gif_steps": 30,
-              "ablation": {}},
-    "tutorial": {"games": {"PongNoFrameskip-v4": 30_000, "BreakoutNoFrameskip-v4": 20_000}, "seeds": [0],
-                 "agent": {"learning_starts": 5_000, "eps_decay_steps": 20_000},
-                 "eval_every": 10_000, "eval_episodes": 2, "eval_max_steps": 5_000, "gif_steps": 300,
-                 "ablation": {}},
-    "report": {"games": {"PongNoFrameskip-v4": 500_000, "BreakoutNoFrameskip-v4": 500_000}, "seeds": [0],
-               "agent": {"learning_starts": 10_000, "eps_decay_steps": 50_000},
-               "eval_every": 25_000, "eval_episodes": 5, "eval_max_steps": 27_000, "gif_steps": 1_000,
-               "ablation": {}},
-    "paper": {"games": {"PongNoFrameskip-v4": 5_000_000, "BreakoutNoFrameskip-v4": 5_000_000}, "seeds": [0, 1, 2],
-              "agent": {"buffer_size": 1_000_000, "learning_starts": 50_000},
-              "eval_every": 250_000, "eval_episodes": 10, "eval_max_steps": 27_000, "gif_steps": 2_000,
-              "ablation": {"PongNoFrameskip-v4": {"steps": 1_000_000, "variants": ["no_double", "no_dueling",
-                                                                                 "no_per", "n_step_1"]}}},
+    "smoke": {
+        "games": {"PongNoFrameskip-v4": 240, "BreakoutNoFrameskip-v4": 240},
+        "seeds": [0],
+        "agent": {"num_envs": 2, "buffer_size": 2_000, "learning_starts": 120, "batch_size": 8, "eps_decay_steps": 200},
+        "eval_every": 240,
+        "eval_episodes": 1,
+        "eval_max_steps": 200,
+        "gif_steps": 30,
+        "ablation": {},
+    },
+    "tutorial": {
+        "games": {"PongNoFrameskip-v4": 30_000, "BreakoutNoFrameskip-v4": 20_000},
+        "seeds": [0],
+        "agent": {"learning_starts": 5_000, "eps_decay_steps": 20_000},
+        "eval_every": 10_000,
+        "eval_episodes": 2,
+        "eval_max_steps": 5_000,
+        "gif_steps": 300,
+        "ablation": {},
+    },
+    "report": {
+        "games": {"PongNoFrameskip-v4": 500_000, "BreakoutNoFrameskip-v4": 500_000},
+        "seeds": [0],
+        "agent": {"learning_starts": 10_000, "eps_decay_steps": 50_000},
+        "eval_every": 25_000,
+        "eval_episodes": 5,
+        "eval_max_steps": 27_000,
+        "gif_steps": 1_000,
+        "ablation": {},
+    },
+    "paper": {
+        "games": {"PongNoFrameskip-v4": 5_000_000, "BreakoutNoFrameskip-v4": 5_000_000},
+        "seeds": [0, 1, 2],
+        "agent": {"buffer_size": 1_000_000, "learning_starts": 50_000},
+        "eval_every": 250_000,
+        "eval_episodes": 10,
+        "eval_max_steps": 27_000,
+        "gif_steps": 2_000,
+        "ablation": {
+            "PongNoFrameskip-v4": {"steps": 1_000_000, "variants": ["no_double", "no_dueling", "no_per", "n_step_1"]}
+        },
+    },
 }
 
 # ---- 06_td3_mujoco ------------------------------------------------------------------------------
