@@ -109,3 +109,12 @@ def test_evaluate_reports_success_rate():
 
     out = evaluate(Always1(), Succeeds(), episodes=3)
     assert out["success_rate"] == 1.0 and out["eval_return_mean"] == 1.0
+
+
+def test_checkpoint_with_unknown_config_field_fails_clearly(tmp_path):
+    train(agent(), make, 300, tmp_path, eval_every=0, progress=False)
+    payload = load_checkpoint(tmp_path)
+    payload["config"]["bf16"] = True  # a field an older seeklib had
+    save_checkpoint(tmp_path / "checkpoint.pt", payload)
+    with pytest.raises(CheckpointError, match="unknown DQNConfig field"):
+        seeklib.load_agent(tmp_path)

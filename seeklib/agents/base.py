@@ -40,8 +40,16 @@ class CheckpointMixin:
 
     @classmethod
     def from_checkpoint(cls, payload: dict[str, Any], device: str = "auto"):
+        from seeklib.checkpoint import CheckpointError
+
         config_cls = type(cls.default_config())
-        config = config_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in payload["config"].items()})
+        fields = {k: tuple(v) if isinstance(v, list) else v for k, v in payload["config"].items()}
+        try:
+            config = config_from_overrides(config_cls, fields)
+        except (TypeError, ValueError) as err:  # a checkpoint from an older seeklib, or another algorithm's
+            raise CheckpointError(
+                f"checkpoint config does not fit this seeklib's {config_cls.__name__}: {err}"
+            ) from err
         agent = cls(
             space_from_dict(payload["obs_space"]), space_from_dict(payload["action_space"]), config, device=device
         )
