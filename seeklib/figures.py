@@ -127,3 +127,31 @@ def write_results(notebook: str, *, profile: str, seeds=(), metrics: dict, start
     path = figures_dir(profile) / f"{notebook}.json"
     _write_json(path, _sidecar(notebook, profile, seeds, metrics, started))
     return path
+
+
+def save_gif(
+    frames,
+    name: str,
+    *,
+    notebook: str,
+    profile: str,
+    seeds=(),
+    metrics: dict | None = None,
+    started: float | None = None,
+    fps: int = 25,
+) -> Path:
+    """Write ``frames`` (a sequence of HxWx3 uint8 arrays) as ``<figures_dir>/<name>.gif`` with its sidecar.
+
+    Written to a temporary file and renamed, as ``savefig`` does, so a crash never leaves half a GIF.
+    """
+    import imageio.v2 as imageio
+
+    if not len(frames):
+        raise ValueError(f"save_gif({name!r}): no frames to write")
+    out = figures_dir(profile)
+    gif = out / f"{name}.gif"
+    tmp = out / f".{name}.tmp.gif"
+    imageio.mimsave(tmp, [np.asarray(f) for f in frames], duration=1.0 / fps, loop=0)
+    tmp.replace(gif)
+    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
+    return gif

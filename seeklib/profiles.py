@@ -346,7 +346,7 @@ BUDGETS["06_td3_mujoco"] = {
         "run_root": "build/runs/06_td3_mujoco/tutorial", "resume": False,
     },
     "report": {
-        "bias_steps": 100_000, "bias_chunk": 10_000, "bias_learning_starts": 10_000, "bias_episodes": 5,
+        "bias_steps": 50_000, "bias_chunk": 5_000, "bias_learning_starts": 10_000, "bias_episodes": 5,
         "bias_agent": {}, "envs": ["Hopper-v5", "Humanoid-v5"], "seeds": [0, 1, 2],
         "total_steps": {"Hopper-v5": 300_000, "Humanoid-v5": 300_000}, "learning_starts": 10_000,
         "curve_agent": {}, "eval_every": 5_000, "eval_episodes": 10, "gif_frames": 200, "gif_size": 240,

@@ -84,6 +84,24 @@ def test_savefig_writes_sidecar_outside_figures_unless_report(tmp_path, monkeypa
         figures.savefig(fig, "x", notebook="n", profile="fast")
 
 
+def test_save_gif_writes_gif_and_sidecar_atomically(tmp_path, monkeypatch):
+    import imageio.v2 as imageio
+    import numpy as np
+
+    monkeypatch.setenv("SEEKLIB_ROOT", str(tmp_path))
+    frames = [np.full((8, 10, 3), 40 * i, np.uint8) for i in range(3)]
+    gif = figures.save_gif(frames, "06_demo", notebook="06_td3_mujoco", profile="smoke", seeds=[0], metrics={"r": 2})
+    out = tmp_path / "build" / "figures" / "smoke"
+    assert gif == out / "06_demo.gif"
+    read = imageio.mimread(gif)
+    assert len(read) == 3 and read[0].shape[:2] == (8, 10)
+    side = json.loads((out / "06_demo.json").read_text())
+    assert side["notebook"] == "06_td3_mujoco" and side["metrics"] == {"r": 2}
+    assert sorted(p.name for p in out.iterdir()) == ["06_demo.gif", "06_demo.json"]  # no temporary file left
+    with pytest.raises(ValueError, match="no frames"):
+        figures.save_gif([], "06_empty", notebook="n", profile="smoke")
+
+
 def test_default_algo_by_action_space():
     import gymnasium as gym
 

@@ -563,16 +563,14 @@ def train_d3qn(
     }
 
 
-def record_gif(
-    agent: D3QNAgent, env_id: str, path: str | Path, steps: int = 1_000, seed: int = 2_000_000, fps: int = 30
-) -> dict[str, float]:
-    """Play one greedy game (evaluation variant) for at most ``steps`` agent steps and save the agent's view.
+def play_frames(
+    agent: D3QNAgent, env_id: str, steps: int = 1_000, seed: int = 2_000_000
+) -> tuple[list[np.ndarray], dict[str, float]]:
+    """Play one greedy game (evaluation variant) for at most ``steps`` agent steps; return its frames.
 
-    The frames are the 84x84 grayscale observations the network sees, upscaled 2x. Returns the score and the
-    number of steps played.
+    The frames are the screens rendered at each agent step, upscaled 2x (HxWx3 uint8); write them with
+    ``seeklib.figures.save_gif``. Also returns ``{"score": real game score, "steps": agent steps played}``.
     """
-    import imageio.v2 as imageio
-
     from seeklib.envs.atari import make_atari
 
     env = make_atari(env_id, train=False, render_mode="rgb_array")
@@ -587,10 +585,7 @@ def record_gif(
             break
     env.close()
     big = [np.kron(f, np.ones((2, 2, 1), np.uint8)) for f in frames]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(path, big, duration=1.0 / fps, loop=0)
-    return {"score": score, "steps": played}
+    return big, {"score": score, "steps": played}
 
 
 def update_timings(repeats: int = 10, batch_size: int = 32, n_actions: int = 6) -> dict[str, float]:

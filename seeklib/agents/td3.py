@@ -528,34 +528,6 @@ def record_frames(agent: TD3Agent, env: gym.Env, max_frames: int = 300, every: i
     return frames, ret
 
 
-def save_gif(
-    frames,
-    name: str,
-    *,
-    notebook: str,
-    profile: str,
-    seeds=(),
-    metrics: dict | None = None,
-    started: float | None = None,
-    fps: int = 25,
-):
-    """Write ``frames`` as ``<figures_dir>/<name>.gif`` with the same sidecar ``savefig`` writes.
-
-    (The smallest stand-in for a GIF helper in ``seeklib.figures``; it reuses that module's sidecar.)
-    """
-    import imageio.v2 as imageio
-
-    from seeklib.figures import _sidecar, _write_json, figures_dir
-
-    out = figures_dir(profile)
-    gif = out / f"{name}.gif"
-    tmp = out / f".{name}.tmp.gif"
-    imageio.mimsave(tmp, [np.asarray(f) for f in frames], duration=1.0 / fps, loop=0)
-    tmp.replace(gif)
-    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
-    return gif
-
-
 def parameter_count(module: nn.Module) -> int:
     """Number of trainable scalars in ``module``."""
     return sum(p.numel() for p in module.parameters())
