@@ -259,6 +259,9 @@ def format_value(v: Any, kind: str = "num") -> str | None:
     if kind in ("table", "pct_table"):
         return table_markdown(v, pct=kind == "pct_table")
     if kind == "seeds":
+        if isinstance(v, dict) and v:  # the seeds of each task
+            parts = {k: format_value(x, "seeds") for k, x in v.items()}
+            return "; ".join(f"{k}: {x}" for k, x in parts.items() if x) or None
         if isinstance(v, list) and v:
             return f"{len(v)} seed{'s' if len(v) > 1 else ''} ({', '.join(str(s) for s in v)})"
         return f"{v} seed{'s' if v != 1 else ''}" if is_number(v) else None

@@ -75,6 +75,8 @@ def test_format_value():
     assert report.format_value({"mean": 0.5, "std": 0.1}, "pct") == "50 % ± 10 %"
     assert report.format_value([0, 1, 2], "seeds") == "3 seeds (0, 1, 2)"
     assert report.format_value([0], "seeds") == "1 seed (0)" and report.format_value(5, "seeds") == "5 seeds"
+    per_task = report.format_value({"Hopper-v5": [0, 1, 2], "Humanoid-v5": [0]}, "seeds")
+    assert per_task == "Hopper-v5: 3 seeds (0, 1, 2); Humanoid-v5: 1 seed (0)"
     assert report.format_value({"Pong": 2e6, "Breakout": 1e6}, "int") == "Pong: 2,000,000; Breakout: 1,000,000"
     assert report.format_value({"Pong": 2e6, "Breakout": None}, "int") is None
     assert report.format_value(None, "pct") is None
