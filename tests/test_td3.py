@@ -301,14 +301,15 @@ def test_resume_ends_with_the_same_steps_and_no_lost_rows(tmp_path):
 # ---- learning ------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_short_pendulum_run_improves_the_evaluation_return():
-    """6,000 steps (~20 s of CPU): Pendulum-v1 goes from ~-1,350 (untrained) to about -160 (measured)."""
+    """8,000 steps (~25 s of CPU): Pendulum-v1 goes from ~-1,350 (untrained) to about -150 (measured on seeds 0-2:
+    -158, -149, -148; at 6,000 steps seed 0 was still at -725, too close to call)."""
     from seeklib.train import evaluate, train
 
     cfg = TD3Config(hidden=(64, 64), batch_size=128, learning_starts=500, actor_lr=1e-3, critic_lr=1e-3, gamma=0.98)
     env = gym.make("Pendulum-v1")
     agent = TD3Agent(env.observation_space, env.action_space, cfg, device="cpu", seed=0)
     before = evaluate(agent, gym.make("Pendulum-v1"), 5)["eval_return_mean"]
-    train(agent, lambda train: gym.make("Pendulum-v1"), 6_000, None, eval_every=0, progress=False, seed=0)
+    train(agent, lambda train: gym.make("Pendulum-v1"), 8_000, None, eval_every=0, progress=False, seed=0)
     after = evaluate(agent, gym.make("Pendulum-v1"), 5)["eval_return_mean"]
     assert after > before + 500 and after > -600, (before, after)
 

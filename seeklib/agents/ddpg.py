@@ -38,6 +38,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from seeklib.agents.base import rng_state, set_rng_state
 from seeklib.device import resolve_device
 from seeklib.noise import make_noise
 from seeklib.targets import hard_update, soft_update
@@ -383,9 +384,9 @@ class DDPGAgent:
             "critic_opt": self.critic_opt.state_dict(),
             "num_updates": self.num_updates,
             "num_steps": self.num_steps,
-            "rng": _rng_state(self.rng),
+            "rng": rng_state(self.rng),
             "noise": _noise_state(self.noise),
-            "buffer_rng": _rng_state(self.buffer.rng),
+            "buffer_rng": rng_state(self.buffer.rng),
         }
         if include_buffer:
             state["buffer"] = self.buffer.state_dict()
@@ -400,11 +401,11 @@ class DDPGAgent:
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.num_updates = int(state["num_updates"])
         self.num_steps = int(state["num_steps"])
-        _set_rng_state(self.rng, state["rng"])
+        set_rng_state(self.rng, state["rng"])
         _set_noise_state(self.noise, state.get("noise"))
         if "buffer" in state:
             self.buffer.load_state_dict(state["buffer"])
-        _set_rng_state(self.buffer.rng, state["buffer_rng"])
+        set_rng_state(self.buffer.rng, state["buffer_rng"])
 
     def checkpoint(self, include_buffer: bool = False) -> dict:
         """``{"algo", "config", "obs_space", "action_space", "seed", "state"}`` -- data only."""
@@ -439,29 +440,10 @@ class DDPGAgent:
         hard_update(self.critic_target, self.critic)
 
 
-def _rng_state(rng: np.random.Generator) -> dict:
-    s = rng.bit_generator.state
-    return {
-        "state": str(s["state"]["state"]),
-        "inc": str(s["state"]["inc"]),
-        "has_uint32": int(s["has_uint32"]),
-        "uinteger": int(s["uinteger"]),
-    }
-
-
-def _set_rng_state(rng: np.random.Generator, d: dict) -> None:
-    rng.bit_generator.state = {
-        "bit_generator": "PCG64",
-        "state": {"state": int(d["state"]), "inc": int(d["inc"])},
-        "has_uint32": d["has_uint32"],
-        "uinteger": d["uinteger"],
-    }
-
-
 def _noise_state(noise) -> dict | None:
     if noise is None:
         return None
-    out = {"rng": _rng_state(noise.rng)}
+    out = {"rng": rng_state(noise.rng)}
     if hasattr(noise, "x"):
         out["x"] = torch.as_tensor(noise.x)
     return out
@@ -470,6 +452,6 @@ def _noise_state(noise) -> dict | None:
 def _set_noise_state(noise, d: dict | None) -> None:
     if noise is None or d is None:
         return
-    _set_rng_state(noise.rng, d["rng"])
+    set_rng_state(noise.rng, d["rng"])
     if "x" in d:
         noise.x = d["x"].numpy().astype(np.float64)

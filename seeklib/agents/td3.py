@@ -40,6 +40,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from seeklib.agents.base import rng_state, set_rng_state
 from seeklib.device import resolve_device
 from seeklib.nets.mlp import Actor
 from seeklib.nets.twin import TwinCritic
@@ -139,25 +140,6 @@ def clipped_double_q_target(
 
 def _float32_box(space: gym.spaces.Box) -> gym.spaces.Box:
     return gym.spaces.Box(space.low.astype(np.float32), space.high.astype(np.float32), space.shape, np.float32)
-
-
-def _rng_state(rng: np.random.Generator) -> dict:
-    s = rng.bit_generator.state
-    return {
-        "state": str(s["state"]["state"]),
-        "inc": str(s["state"]["inc"]),
-        "has_uint32": int(s["has_uint32"]),
-        "uinteger": int(s["uinteger"]),
-    }
-
-
-def _set_rng_state(rng: np.random.Generator, d: dict) -> None:
-    rng.bit_generator.state = {
-        "bit_generator": "PCG64",
-        "state": {"state": int(d["state"]), "inc": int(d["inc"])},
-        "has_uint32": int(d["has_uint32"]),
-        "uinteger": int(d["uinteger"]),
-    }
 
 
 def _flat_optimizer_state(opt_state: dict) -> dict:
@@ -420,8 +402,8 @@ class TD3Agent:
             "num_steps": self.num_steps,
             "num_updates": self.num_updates,
             "num_actor_updates": self.num_actor_updates,
-            "rng": _rng_state(self.rng),
-            "buffer_rng": _rng_state(self.buffer.rng),
+            "rng": rng_state(self.rng),
+            "buffer_rng": rng_state(self.buffer.rng),
             "torch_rng": torch.get_rng_state(),
         }
 
@@ -433,8 +415,8 @@ class TD3Agent:
         self.num_steps = int(state["num_steps"])
         self.num_updates = int(state["num_updates"])
         self.num_actor_updates = int(state["num_actor_updates"])
-        _set_rng_state(self.rng, state["rng"])
-        _set_rng_state(self.buffer.rng, state["buffer_rng"])
+        set_rng_state(self.rng, state["rng"])
+        set_rng_state(self.buffer.rng, state["buffer_rng"])
         if "torch_rng" in state:
             torch.set_rng_state(state["torch_rng"])
 
