@@ -199,8 +199,9 @@ BUDGETS["03_ddpg_source_seeking"] = {
 
 # ---- 04_reward_shaping --------------------------------------------------------------------------
 # Every variant trains total_steps, keeps its best snapshot on select_forests validation forests (checked every
-# select_every steps) and is measured on variant_forests held-out forests; the best setting on eval_forests
-# over all seeds. Image mode has its own, honestly small, budget (listing nets on one CPU core).
+# select_every steps) and is measured on variant_forests held-out forests; the best setting -- DDPG and TD3 with
+# every fix, trained best_steps with a check every best_select_every steps -- on eval_forests over all seeds.
+# Image mode has its own, honestly small, budget (listing nets on one CPU core).
 BUDGETS["04_reward_shaping"] = {
     "smoke": {
         "total_steps": 100,
@@ -219,6 +220,8 @@ BUDGETS["04_reward_shaping"] = {
         "image_forests": 1,
         "select_every": 100,
         "select_forests": 1,
+        "best_steps": 200,
+        "best_select_every": 100,
     },
     "tutorial": {
         "total_steps": 4_000,
@@ -237,6 +240,8 @@ BUDGETS["04_reward_shaping"] = {
         "image_forests": 2,
         "select_every": 1000,
         "select_forests": 5,
+        "best_steps": 10_000,
+        "best_select_every": 2_500,
     },
     "report": {
         "total_steps": 20_000,
@@ -255,6 +260,8 @@ BUDGETS["04_reward_shaping"] = {
         "image_forests": 20,
         "select_every": 2500,
         "select_forests": 20,
+        "best_steps": 100_000,
+        "best_select_every": 5_000,
     },
     "paper": {
         "total_steps": 200_000,
@@ -273,6 +280,8 @@ BUDGETS["04_reward_shaping"] = {
         "image_forests": 100,
         "select_every": 10000,
         "select_forests": 50,
+        "best_steps": 300_000,
+        "best_select_every": 10_000,
     },
 }
 

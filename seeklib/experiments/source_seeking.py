@@ -58,6 +58,17 @@ FIXED_CONFIG: dict[str, Any] = {
     "hidden": [128, 128],
 }
 
+#: TD3 (``seeklib.agents.td3``) with the fixed setting's learning rates, soft-update rate, batch and networks;
+#: its own exploration (Gaussian, 0.1), delay (2) and target smoothing (0.2, clipped at 0.5).
+TD3_FIXED_CONFIG: dict[str, Any] = {
+    "actor_lr": FIXED_CONFIG["actor_lr"],
+    "critic_lr": FIXED_CONFIG["critic_lr"],
+    "tau": FIXED_CONFIG["tau"],
+    "batch_size": FIXED_CONFIG["batch_size"],
+    "hidden": FIXED_CONFIG["hidden"],
+    "buffer_size": 100_000,
+}
+
 
 #: Validation forests for model selection: disjoint from the held-out ``HELD_OUT_SEED + i`` (i < 100).
 VALIDATION_SEED = 20_000
