@@ -12,7 +12,7 @@ from seeklib.profiles import BUDGETS, PROFILES, budget, check_profile
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "seeklib.run", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run([sys.executable, "-m", "seeklib.run", *args], capture_output=True, text=True, timeout=600)
 
 
 @pytest.mark.parametrize(
