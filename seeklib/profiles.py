@@ -260,7 +260,7 @@ BUDGETS["04_reward_shaping"] = {
         "image_forests": 20,
         "select_every": 2500,
         "select_forests": 20,
-        "best_steps": 100_000,
+        "best_steps": 150_000,
         "best_select_every": 5_000,
     },
     "paper": {

@@ -67,7 +67,9 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                                "eval_forests": "int"},
     "04_reward_shaping": {"success_rate_state": "pct", "success_rate_image": "pct",
                           "baseline_success_rate": "pct", "total_steps": "int", "image_steps": "int",
-                          "eval_forests": "int",
+                          "eval_forests": "int", "best_algo": "text", "best_steps": "int",
+                          "success_rate_ddpg_short": "pct", "success_rate_ddpg_long": "pct",
+                          "success_rate_td3_long": "pct", "outcomes": "table",
                           # the tables that answer the seed's section 4.2, placed in the report's section 4
                           "visits": "table", "lr_grid": "table", "optimizers": "pct_table", "rewards": "table",
                           "cosine_farming": "table", "ou_forms": "table", "ablation": "table"},
@@ -127,6 +129,7 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
         "04_lr_grid": "Difficulty 2: held-out success over actor and critic learning rates",
         "04_optimizers": "Difficulty 3: SGD, SGD with momentum, and Adam",
         "04_ablation": "The fixes, one undone at a time",
+        "04_long_training": "The fixed setting trained longer: validation success of DDPG and TD3 over seeds",
         "04_ddpg_vs_td3": "DDPG against TD3 on the same task",
     },
 }
@@ -446,7 +449,9 @@ class ReportContext:
         frames_pong = self.metric("05", "frames", "PongNoFrameskip-v4")
         frames_breakout = self.metric("05", "frames", "BreakoutNoFrameskip-v4")
         ddpg_03 = f"{self.metric('03', 'total_steps')} steps"
-        ddpg_04 = f"{self.metric('04', 'total_steps')} steps"
+        ddpg_04 = f"{self.metric('04', 'best_steps')} steps"
+        best_04 = self.value("04", "best_algo")
+        best_04 = f"{best_04.upper()} + fixes" if isinstance(best_04, str) else "best of DDPG/TD3 + fixes"
         ddpg_04_image = f"{self.metric('04', 'image_steps')} steps"
         # (task, method, this project's metric, its budget, key into SEED_RESULTS, key into ANCHORS or None)
         rows = [
@@ -458,7 +463,7 @@ class ReportContext:
              "breakout", "breakout"),
             ("SourceSeeking-v0, reward eq. 6", "DDPG, seed's setting", ("03", "success_rate"), ddpg_03,
              "source_seeking", None),
-            ("SourceSeeking-v0, state obs.", "DDPG + fixes", ("04", "success_rate_state"), ddpg_04,
+            ("SourceSeeking-v0, state obs.", best_04, ("04", "success_rate_state"), ddpg_04,
              "source_seeking", None),
             ("SourceSeeking-v0, image obs.", "DDPG + fixes", ("04", "success_rate_image"), ddpg_04_image,
              "source_seeking", None),

@@ -87,3 +87,21 @@ def test_run_variant_keeps_the_best_validation_snapshot(tmp_path):
     assert again["selection"] == out["selection"]
     for key in ("success_rate", "eval_return_mean", "mean_steps"):
         assert again["heldout"][key] == out["heldout"][key]
+
+
+def test_train_run_keeps_its_own_training_time(tmp_path):
+    """A cached (finished) run reports the seconds it spent training, not the time this call took to load it."""
+    import json
+
+    from seeklib.experiments import source_seeking as ss
+
+    cfg = {**ss.FIXED_CONFIG, "learning_starts": 50}
+    run_dir = tmp_path / "run"
+    first = ss.train_run(cfg, run_dir=run_dir, total_steps=100, resume=True, progress=False)
+    assert first["train_wall_s"] > 0
+    assert json.loads((run_dir / "train_time.json").read_text())["steps"] == 100
+    cached = ss.train_run(cfg, run_dir=run_dir, total_steps=100, resume=True, progress=False)
+    assert cached["train_wall_s"] == first["train_wall_s"]  # nothing trained: the record is unchanged
+    longer = ss.train_run(cfg, run_dir=run_dir, total_steps=150, resume=True, progress=False)
+    assert longer["train_wall_s"] > first["train_wall_s"]
+    assert json.loads((run_dir / "train_time.json").read_text())["steps"] == 150

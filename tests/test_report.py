@@ -23,6 +23,7 @@ VALUES = {
     "int": 500_000,
     "seeds": [0, 1, 2],
     "num": 1.5,
+    "text": "TD3",
     "table": [{"variant": "all fixes", "success_rate": 0.93}, {"variant": "eq. 6", "success_rate": 0.1}],
 }
 

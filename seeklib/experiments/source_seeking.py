@@ -199,10 +199,15 @@ def train_run(
     progress: bool = True,
     device: str = "cpu",
 ) -> dict[str, Any]:
-    """Train one agent; returns ``{"agent", "summary", "visits", "wall_time_s", "run_dir"}``.
+    """Train one agent; returns ``{"agent", "summary", "visits", "wall_time_s", "train_wall_s", "run_dir"}``.
 
     ``visits`` is an array ``(n, 3)`` of ``(step, x, y)`` in the source-aligned frame (``record_visits``).
+    ``wall_time_s`` is this call's time (a finished run only loads); ``train_wall_s`` the run's own training time
+    in seconds over all its calls, kept in ``run_dir/train_time.json`` (``None`` for a run trained before that file
+    existed), so a cached run still reports its real speed.
     """
+    import json
+
     torch.set_num_threads(1)
     env_kwargs = dict(env_kwargs or {})
     recorders: list[VisitRecorder] = []
@@ -210,6 +215,8 @@ def train_run(
     probe = make_env(train=False)
     agent = make_agent(algo, probe, config, seed, device)
     probe.close()
+    ckpt = Path(run_dir) / "checkpoint.pt" if run_dir is not None else None
+    steps_before = 0 if ckpt is None or not (resume and ckpt.exists()) else None  # None: resumed, steps unknown
     started = time.time()
     summary = train(
         agent,
@@ -224,12 +231,26 @@ def train_run(
         log_every=min(1_000, max(10, total_steps // 100)),
         extra_config={"env": {"obs_mode": obs_mode, "reward": reward, **env_kwargs}},
     )
+    elapsed = time.time() - started
     visits = np.array(recorders[0].visits, dtype=np.float32) if recorders else np.zeros((0, 3), np.float32)
+    train_wall_s = None
+    if run_dir is not None:
+        timing_path = Path(run_dir) / "train_time.json"
+        timing = json.loads(timing_path.read_text()) if timing_path.exists() else None
+        if timing is None and steps_before == 0:  # trained from scratch here: start the record
+            timing = {"seconds": 0.0, "steps": 0}
+        if timing is not None and summary["step"] > timing["steps"]:
+            timing = {"seconds": timing["seconds"] + elapsed, "steps": int(summary["step"])}
+            tmp = timing_path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(timing))
+            tmp.replace(timing_path)
+        train_wall_s = timing["seconds"] if timing is not None else None
     return {
         "agent": agent,
         "summary": summary,
         "visits": visits,
-        "wall_time_s": time.time() - started,
+        "wall_time_s": elapsed,
+        "train_wall_s": train_wall_s,
         "run_dir": str(run_dir) if run_dir else None,
     }
 
