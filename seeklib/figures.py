@@ -155,3 +155,32 @@ def save_gif(
     tmp.replace(gif)
     _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
     return gif
+
+
+def save_policy(
+    checkpoint: str | Path,
+    name: str,
+    *,
+    notebook: str,
+    profile: str,
+    seeds=(),
+    metrics: dict | None = None,
+    started: float | None = None,
+) -> Path:
+    """Keep a trained agent's checkpoint as ``<figures_dir>/<name>.pt`` with its sidecar (what it scored).
+
+    Run directories are git-ignored; this is how a lesson's best policy survives beside its figures, loadable with
+    ``seeklib.load_agent`` (``weights_only=True``). Copied to a temporary file and renamed.
+    """
+    import shutil
+
+    src = Path(checkpoint)
+    if not src.is_file():
+        raise FileNotFoundError(f"save_policy({name!r}): no checkpoint at {src}")
+    out = figures_dir(profile)
+    dst = out / f"{name}.pt"
+    tmp = out / f".{name}.tmp.pt"
+    shutil.copyfile(src, tmp)
+    tmp.replace(dst)
+    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
+    return dst

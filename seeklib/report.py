@@ -781,10 +781,12 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
     for png in sorted(fig_dir.glob("*.png")):
         if png.stem not in result.figures_used:
             problems += _sidecar_problems(png.with_suffix(".json"), f"figure {png.stem} (unused)")
+    for pt in sorted(fig_dir.glob("*.pt")):  # a lesson's saved policy (``seeklib.figures.save_policy``)
+        problems += _sidecar_problems(pt.with_suffix(".json"), f"policy {pt.name}")
     for js in sorted(fig_dir.glob("*.json")):
-        if js.stem not in REQUIRED_METRICS and not any(js.with_suffix(x).exists() for x in (".png", ".gif")):
+        if js.stem not in REQUIRED_METRICS and not any(js.with_suffix(x).exists() for x in (".png", ".gif", ".pt")):
             problems.append(
-                f"figures/{js.name}: neither a figure's sidecar (no {js.stem}.png or .gif) nor a lesson's results"
+                f"figures/{js.name}: neither a sidecar (no {js.stem}.png, .gif or .pt) nor a lesson's results"
             )
 
     # the committed Markdown must be what the template and the committed results give

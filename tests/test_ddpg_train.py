@@ -105,3 +105,21 @@ def test_train_run_keeps_its_own_training_time(tmp_path):
     longer = ss.train_run(cfg, run_dir=run_dir, total_steps=150, resume=True, progress=False)
     assert longer["train_wall_s"] > first["train_wall_s"]
     assert json.loads((run_dir / "train_time.json").read_text())["steps"] == 150
+
+
+def test_committed_best_policy_reproduces_its_success_rate():
+    """Lesson 04's best policy (figures/04_best_policy.pt, written by the report run) loads with
+    ``seeklib.load_agent`` and scores on the same held-out forests exactly what its sidecar says."""
+    import json
+    from pathlib import Path
+
+    import seeklib
+    from seeklib.experiments import source_seeking as ss
+
+    fig = Path(__file__).resolve().parent.parent / "figures"
+    if not (fig / "04_best_policy.pt").exists():
+        pytest.skip("no committed best policy yet (lesson 04 not run in the report profile)")
+    meta = json.loads((fig / "04_best_policy.json").read_text())["metrics"]
+    agent = seeklib.load_agent(fig / "04_best_policy.pt", device="cpu")
+    res = ss.held_out_success(agent, forests=meta["forests"], env_kwargs=meta["env_kwargs"])
+    assert res["success_rate"] == pytest.approx(meta["success_rate"])
