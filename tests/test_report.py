@@ -141,7 +141,7 @@ DEFECTS = {  # defect -> what the check must say
     "stale_readme": "report/README.md is stale",
     "bad_json": "not valid JSON",
     "orphan_png": "figure 99_stray (unused): no sidecar",
-    "orphan_json": "figures/03_curve.json: neither a figure's sidecar",
+    "orphan_json": "figures/03_curve.json: neither a sidecar",
     "required_figure_missing": "figures/03_fig3_policy_loss.png is missing",
     "gif_unnamed": "animation 03_episode.gif: no sidecar 03_episode.json, and no sidecar of its lesson names it",
     "gif_own_sidecar_tutorial": "animation 06_hopper.gif: made in profile 'tutorial'",
