@@ -88,7 +88,8 @@ def test_dqn_learns_cartpole_a_bit(tmp_path):
     before = evaluate(a, env, episodes=5)["eval_return_mean"]
     train(a, make, 8_000, None, eval_every=0, progress=False)
     after = evaluate(a, env, episodes=5)["eval_return_mean"]
-    assert after > max(2 * before, 60), (before, after)
+    # the untrained greedy policy already balances ~90 steps from some inits: compare with a fixed bar, too
+    assert after > before + 30 and after > 100, (before, after)
 
 
 def test_evaluate_reports_success_rate():
