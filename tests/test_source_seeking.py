@@ -96,6 +96,19 @@ def test_bad_action(env):
         env.step(np.array([np.nan, 0, 0], dtype=np.float32))
 
 
+def test_horizontal_speed_is_capped_at_max_speed():
+    """A diagonal command (1, 1) flies at max_speed, not sqrt(2) x max_speed; last_action is the applied one."""
+    e = SourceSeekingEnv(forest_size=400.0, tree_density=0.0, min_start_distance=100.0)
+    obs, _ = e.reset(seed=0)
+    for _ in range(12):  # tau = 0.4 s: after 3 s the lag has settled to exp(-7.5)
+        obs, *_ = e.step(np.array([1.0, 1.0, 0.0], dtype=np.float32))
+    speed = math.hypot(*e._vel[:2])
+    assert speed == pytest.approx(e.max_speed, rel=1e-3)
+    last = obs[e.obs_slices["last_action"]]
+    np.testing.assert_allclose(last, [1 / math.sqrt(2), 1 / math.sqrt(2), 0.0], atol=1e-6)
+    e.close()
+
+
 # ---- seeding --------------------------------------------------------------------------------------
 def test_same_seed_same_forest_and_trajectory():
     actions = np.random.default_rng(0).uniform(-1, 1, size=(40, 3)).astype(np.float32)
@@ -249,7 +262,9 @@ def test_env_reward_matches_equations(reward):
         d_prev = info["distance"]
         _, r, te, tr, info = e.step(a)
         d, d_max, pos = info["distance"], info["d_max"], info["position"]
-        v = a * np.array([4.0, 4.0, 1.0])
+        applied = a.astype(np.float64)
+        applied[:2] /= max(1.0, float(np.hypot(*applied[:2])))  # the env caps the horizontal command
+        v = applied * np.array([4.0, 4.0, 1.0])
         P = source - pos
         assert d == pytest.approx(np.linalg.norm(P))
         assert info["distance_start"] == pytest.approx(np.linalg.norm(pos - start))

@@ -45,8 +45,11 @@ class SourceSeekingEnv(gym.Env):
 
     ``Box(-1, 1, (3,), float32)``: the commanded velocity ``(vx, vy, vz)`` in the world frame (x east,
     y north, z up) as a fraction of the maximum speeds; ``v = a * (max_speed, max_speed,
-    max_vertical_speed)`` m/s (default 4, 4, 1 m/s). Actions outside [-1, 1] are clipped; an action of
-    another shape, or not finite, raises ``ValueError``.
+    max_vertical_speed)`` m/s (default 4, 4, 1 m/s). Actions outside [-1, 1] are clipped, then the horizontal
+    part ``(a_x, a_y)`` is scaled down to unit length if longer, so the drone never flies faster than
+    ``max_speed`` horizontally: a policy with saturated outputs (tanh at its corners) would otherwise fly
+    diagonals at 1.41 x ``max_speed``, outrunning its 5 m range finders. The applied command is what
+    ``last_action`` reports. An action of another shape, or not finite, raises ``ValueError``.
 
     ## Observation Space
 
@@ -373,6 +376,9 @@ class SourceSeekingEnv(gym.Env):
         if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {action!r}")
         a = [min(1.0, max(-1.0, x)) for x in a.tolist()]
+        horizontal = math.hypot(a[0], a[1])
+        if horizontal > 1.0:  # a diagonal command flies at max_speed, not sqrt(2) times it
+            a = [a[0] / horizontal, a[1] / horizontal, a[2]]
         v_cmd = [a[0] * self.max_speed, a[1] * self.max_speed, a[2] * self.max_vertical_speed]
         d_prev = self._d
 
