@@ -491,3 +491,10 @@ def test_close_twice():
     e.reset(seed=0)
     e.close()
     e.close()
+
+
+def test_making_an_env_prints_nothing(capfd):
+    """pybullet's connection message ("argv[0]=") would fill notebook outputs and logs once per env."""
+    capfd.readouterr()
+    SourceSeekingEnv().close()
+    assert "argv" not in capfd.readouterr().out

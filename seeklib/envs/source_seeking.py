@@ -9,7 +9,10 @@ replacement: a procedurally generated forest (:mod:`seeklib.envs.forest`), a vel
 from __future__ import annotations
 
 import math
+import os
+import sys
 from collections import deque
+from contextlib import contextmanager
 from typing import Any
 
 import gymnasium as gym
@@ -25,6 +28,26 @@ from seeklib.envs.forest import Forest, ForestScene, TrunkGrid, backdrop, genera
 OBS_MODES: tuple[str, ...] = ("state", "image")
 RENDER_MODES: tuple[str, ...] = ("rgb_array",)
 RENDER_VIEWS: tuple[str, ...] = ("map", "chase")
+
+
+@contextmanager
+def _silenced_stdout():
+    """Point file descriptor 1 at /dev/null for the block (C-level prints bypass ``sys.stdout``)."""
+    try:
+        fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else 1
+        saved = os.dup(fd)
+    except (OSError, ValueError, AttributeError):  # no usable descriptor (e.g. an embedded interpreter)
+        yield
+        return
+    sys.stdout.flush()
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(devnull)
+        os.close(saved)
 
 
 class SourceSeekingEnv(gym.Env):
@@ -300,7 +323,8 @@ class SourceSeekingEnv(gym.Env):
 
         ang = 2 * np.pi * np.arange(self.n_rays) / max(self.n_rays, 1)
         self._ray_dirs2d = [(math.cos(t), math.sin(t)) for t in ang]
-        self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        with _silenced_stdout():  # pybullet's C code prints "argv[0]=" on every connection
+            self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._cid = self._p._client
         self.tree_bank = make_tree_bank(int(round(self.tree_density * self.forest_size**2)))
         self._scene = ForestScene(self._p, self.tree_bank, self.forest_size)
