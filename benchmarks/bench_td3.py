@@ -14,8 +14,9 @@ soft update, a numpy ring buffer, the losses read with ``.item()`` only when log
 Steps per CPU-second are printed too: on a machine shared with other jobs they say what each loop costs
 independently of what else runs. Measured and left out: ``torch.compile`` of the critic and actor losses
 took 163 s to compile here and ran an update in 21.9 ms against 20.1 ms eager, so it does not pay on this
-CPU. Both loops spend most of their time in the 256x256 matrix products (about 11.5 of them per env step,
-~41 GFLOP/s on one AVX2 core), which no change of Python bookkeeping can remove: that bounds the speed-up.
+CPU. Both loops spend most of their time in the 256x256 matrix products, which no change of Python bookkeeping
+can remove: the benchmark counts their FLOPs (``update_flops``), times a 256x256 product on the same thread
+(``matmul_rate``) and prints the resulting ceiling on steps/s next to the two loops.
 """
 
 from __future__ import annotations
@@ -129,6 +130,32 @@ class PlainTD3:
 
 
 # ------------------------------------------------------------------------------------------------
+# The floor: what the matrix products alone cost, measured on this machine
+# ------------------------------------------------------------------------------------------------
+def update_flops(obs_dim: int, act_dim: int, hidden: int = 256, batch: int = 256, policy_delay: int = 2) -> float:
+    """Floating-point operations of the dense layers in one env step of TD3 (one update), both loops alike.
+
+    A linear layer ``i -> o`` on a batch ``B`` costs ``2 B i o`` forward and twice that backward (input and
+    weight gradients). Per update: the target actor and both target critics forward; both critics forward and
+    backward; every ``policy_delay``-th update the actor and the first critic forward and backward.
+    """
+    critic = 2 * batch * ((obs_dim + act_dim) * hidden + hidden * hidden + hidden)
+    actor = 2 * batch * (obs_dim * hidden + hidden * hidden + hidden * act_dim)
+    return actor + 2 * critic + 6 * critic + 3 * (actor + critic) / policy_delay
+
+
+def matmul_rate(n: int = 256, repeats: int = 400) -> float:
+    """FLOP/s of an ``n x n @ n x n`` fp32 product on this thread (the size of TD3's hidden layers)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(20):
+        a @ b
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    return 2 * n**3 * repeats / (time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------------------------------------
 # One env loop for both, so the only difference is the agent
 # ------------------------------------------------------------------------------------------------
 class Loop:
@@ -215,7 +242,19 @@ def main(argv: list[str] | None = None) -> dict:
         f"  speed-up in CPU time (what the loop costs, whatever else runs on the machine): "
         f"{med_cpu['seeklib'] / med_cpu['plain']:.2f}x"
     )
+    flops = update_flops(env_fast.observation_space.shape[0], env_fast.action_space.shape[0])
+    rate = matmul_rate()
+    ceiling = rate / flops  # env steps/s if a loop did nothing but its matrix products at full speed
+    print(
+        f"  floor: {flops / 1e6:.0f} MFLOP of dense layers per env step; one 256x256 matmul runs at "
+        f"{rate / 1e9:.1f} GFLOP/s here, so no loop of this algorithm and size exceeds {ceiling:.0f} steps/s "
+        f"({ceiling / med['plain']:.2f}x the plain loop); the plain loop spends "
+        f"{100 * med['plain'] / ceiling:.0f} % of its time in them, seeklib {100 * med['seeklib'] / ceiling:.0f} %"
+    )
     result = {
+        "update_mflop": flops / 1e6,
+        "matmul_gflops": rate / 1e9,
+        "ceiling_steps_per_s": ceiling,
         "cpu_speedup": med_cpu["seeklib"] / med_cpu["plain"],
         "plain_steps_per_s": med["plain"],
         "seeklib_steps_per_s": med["seeklib"],

@@ -1,0 +1,28 @@
+"""The TD3 benchmark's FLOP count (its printed ceiling on steps/s rests on it), against a hand count."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_td3.py"
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_td3", BENCH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_update_flops_by_hand():
+    # obs 1, action 1, hidden 2, batch 1: critic layers 2->2, 2->2, 2->1 = 2 (4 + 4 + 2) = 20 FLOP forward;
+    # actor 1->2, 2->2, 2->1 = 2 (2 + 4 + 2) = 16. Target: 16 + 2 * 20; critics fwd + bwd: 6 * 20;
+    # actor step every 2nd update: 3 (16 + 20) / 2 = 54. Total 16 + 40 + 120 + 54 = 230.
+    assert _bench().update_flops(1, 1, hidden=2, batch=1, policy_delay=2) == pytest.approx(230)
+
+
+def test_matmul_rate_is_positive():
+    assert _bench().matmul_rate(n=32, repeats=5) > 0
