@@ -16,7 +16,7 @@ independently of what else runs. Measured and left out: ``torch.compile`` of the
 took 163 s to compile here and ran an update in 21.9 ms against 20.1 ms eager, so it does not pay on this
 CPU. Both loops spend most of their time in the 256x256 matrix products, which no change of Python bookkeeping
 can remove: the benchmark counts their FLOPs (``update_flops``), times a 256x256 product on the same thread
-(``matmul_rate``) and prints the resulting ceiling on steps/s next to the two loops.
+(``matmul_rate``, per CPU-second) and prints the resulting ceiling on steps per CPU-second next to the loops.
 """
 
 from __future__ import annotations
@@ -145,14 +145,17 @@ def update_flops(obs_dim: int, act_dim: int, hidden: int = 256, batch: int = 256
 
 
 def matmul_rate(n: int = 256, repeats: int = 400) -> float:
-    """FLOP/s of an ``n x n @ n x n`` fp32 product on this thread (the size of TD3's hidden layers)."""
+    """FLOP per CPU-second of an ``n x n @ n x n`` fp32 product on this thread (TD3's hidden-layer size).
+
+    CPU time, not wall time, so that other jobs on a shared machine do not lower it; compare it with the loops'
+    steps per CPU-second."""
     a, b = torch.randn(n, n), torch.randn(n, n)
     for _ in range(20):
         a @ b
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for _ in range(repeats):
         a @ b
-    return 2 * n**3 * repeats / (time.perf_counter() - t0)
+    return 2 * n**3 * repeats / (time.process_time() - t0)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -244,17 +247,18 @@ def main(argv: list[str] | None = None) -> dict:
     )
     flops = update_flops(env_fast.observation_space.shape[0], env_fast.action_space.shape[0])
     rate = matmul_rate()
-    ceiling = rate / flops  # env steps/s if a loop did nothing but its matrix products at full speed
+    ceiling = rate / flops  # env steps per CPU-second if a loop did nothing but its matrix products
     print(
-        f"  floor: {flops / 1e6:.0f} MFLOP of dense layers per env step; one 256x256 matmul runs at "
-        f"{rate / 1e9:.1f} GFLOP/s here, so no loop of this algorithm and size exceeds {ceiling:.0f} steps/s "
-        f"({ceiling / med['plain']:.2f}x the plain loop); the plain loop spends "
-        f"{100 * med['plain'] / ceiling:.0f} % of its time in them, seeklib {100 * med['seeklib'] / ceiling:.0f} %"
+        f"  floor: {flops / 1e6:.0f} MFLOP of dense layers per env step; a 256x256 matmul runs at "
+        f"{rate / 1e9:.1f} GFLOP per CPU-second here, so no loop of this algorithm and size exceeds "
+        f"{ceiling:.0f} steps per CPU-second, {ceiling / med_cpu['plain']:.2f}x the plain loop; the plain loop "
+        f"spends {100 * med_cpu['plain'] / ceiling:.0f} % of its CPU time in them, seeklib "
+        f"{100 * med_cpu['seeklib'] / ceiling:.0f} %"
     )
     result = {
         "update_mflop": flops / 1e6,
         "matmul_gflops": rate / 1e9,
-        "ceiling_steps_per_s": ceiling,
+        "ceiling_steps_per_cpu_s": ceiling,
         "cpu_speedup": med_cpu["seeklib"] / med_cpu["plain"],
         "plain_steps_per_s": med["plain"],
         "seeklib_steps_per_s": med["seeklib"],
