@@ -149,7 +149,7 @@ class SourceSeekingEnv(gym.Env):
 
     ``seeklib.envs.baselines`` holds the held-out forests (``reset(seed=HELD_OUT_SEED + i)``, ``HELD_OUT_SEED =
     10_000``, i < 100; train on other seeds), ``evaluate_policy`` and the two baselines. Measured on those 100
-    forests with the defaults: the scripted signal-only searcher finds the person in 96 % (4 % crashes into
+    forests with the defaults: the scripted signal-only searcher finds the person in 97 % (3 % crashes into
     thin trunks its 16 rays missed; 18.5 s mean flight), random flight in 0 % (notebook 00 re-measures).
 
     ## Implementation notes
