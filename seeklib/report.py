@@ -248,6 +248,8 @@ def _num(v: float, kind: str) -> str:
         return f"{v:,.1f}"
     if float(v).is_integer() and abs(v) < 1e15:
         return f"{int(v):,}"
+    if 1e4 <= abs(v) < 1e15:  # 16,712 rather than 1.671e+04
+        return f"{v:,.0f}"
     return f"{v:.4g}"
 
 
