@@ -248,7 +248,7 @@ def _num(v: float, kind: str) -> str:
         return f"{v:,.1f}"
     if float(v).is_integer() and abs(v) < 1e15:
         return f"{int(v):,}"
-    if 1e4 <= abs(v) < 1e15:  # 16,712 rather than 1.671e+04
+    if 1e4 <= abs(v) < 1e7:  # 16,712 rather than 1.671e+04; larger ones stay in e-notation (1.78e+08)
         return f"{v:,.0f}"
     return f"{v:.4g}"
 

@@ -73,6 +73,7 @@ def test_format_value():
     assert report.format_value(3564.07, "return") == "3,564.1"
     assert report.format_value(500000, "int") == "500,000"
     assert report.format_value(16712.16) == "16,712" and report.format_value(1583.2) == "1583"
+    assert report.format_value(177978267.5) == "1.78e+08"
     assert report.format_value([1.0, 3.0], "return") == "2.0 ± 1.4 (n = 2)"
     assert report.format_value({"mean": 0.5, "std": 0.1}, "pct") == "50 % ± 10 %"
     assert report.format_value([0, 1, 2], "seeds") == "3 seeds (0, 1, 2)"
