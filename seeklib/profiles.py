@@ -201,7 +201,8 @@ BUDGETS["03_ddpg_source_seeking"] = {
 # Every variant trains total_steps, keeps its best snapshot on select_forests validation forests (checked every
 # select_every steps) and is measured on variant_forests held-out forests; the best setting -- DDPG and TD3 with
 # every fix, trained best_steps with a check every best_select_every steps -- on eval_forests over all seeds.
-# Image mode has its own, honestly small, budget (listing nets on one CPU core).
+# Image mode with the seed's observation and listing nets has its own, honestly small, budget (listing nets on one
+# CPU core); the camera runs (CameraVector, TD3) train best_steps like the state runs, on camera_seeds.
 BUDGETS["04_reward_shaping"] = {
     "smoke": {
         "total_steps": 100,
@@ -212,6 +213,7 @@ BUDGETS["04_reward_shaping"] = {
         "lr_grid": [1e-3],
         "decomp_episodes": 1,
         "td3_seeds": [0],
+        "camera_seeds": [0],
         "image_seeds": [0],
         "image_steps": 70,
         "image_size": 32,
@@ -232,6 +234,7 @@ BUDGETS["04_reward_shaping"] = {
         "lr_grid": [1e-4, 1e-3],
         "decomp_episodes": 5,
         "td3_seeds": [0],
+        "camera_seeds": [0],
         "image_seeds": [0],
         "image_steps": 300,
         "image_size": 32,
@@ -252,6 +255,7 @@ BUDGETS["04_reward_shaping"] = {
         "lr_grid": [1e-4, 1e-3],
         "decomp_episodes": 20,
         "td3_seeds": [0, 1, 2],
+        "camera_seeds": [0, 1, 2],
         "image_seeds": [0],
         "image_steps": 3_000,
         "image_size": 32,
@@ -272,6 +276,7 @@ BUDGETS["04_reward_shaping"] = {
         "lr_grid": [1e-4, 3e-4, 1e-3, 3e-3],
         "decomp_episodes": 100,
         "td3_seeds": [0, 1, 2],
+        "camera_seeds": [0, 1, 2],
         "image_seeds": [0, 1, 2],
         "image_steps": 200_000,
         "image_size": 64,

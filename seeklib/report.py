@@ -67,7 +67,9 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                                "eval_forests": "int"},
     "04_reward_shaping": {"success_rate_state": "pct", "success_rate_image": "pct",
                           "baseline_success_rate": "pct", "total_steps": "int", "image_steps": "int",
-                          "eval_forests": "int", "best_algo": "text", "best_steps": "int",
+                          "eval_forests": "int", "best_algo": "text", "best_steps": "int", "image_setting": "text",
+                          "success_rate_image_listing": "pct", "image_listing_steps": "int",
+                          "blind_success_rate": "pct", "image_outcomes": "table",
                           "success_rate_ddpg_short": "pct", "success_rate_ddpg_long": "pct",
                           "success_rate_td3_long": "pct", "outcomes": "table",
                           # the tables that answer the seed's section 4.2, placed in the report's section 4
@@ -455,6 +457,8 @@ class ReportContext:
         best_04 = self.value("04", "best_algo")
         best_04 = f"{best_04.upper()} + fixes" if isinstance(best_04, str) else "best of DDPG/TD3 + fixes"
         ddpg_04_image = f"{self.metric('04', 'image_steps')} steps"
+        image_04 = self.value("04", "image_setting")
+        image_04 = image_04 if isinstance(image_04, str) else "DDPG + fixes, listing nets"
         # (task, method, this project's metric, its budget, key into SEED_RESULTS, key into ANCHORS or None)
         rows = [
             ("Hopper-v5", "TD3", ("06", "hopper_eval_return"), f"{steps_hopper} steps", "hopper", "hopper"),
@@ -467,7 +471,7 @@ class ReportContext:
              "source_seeking", None),
             ("SourceSeeking-v0, state obs.", best_04, ("04", "success_rate_state"), ddpg_04,
              "source_seeking", None),
-            ("SourceSeeking-v0, image obs.", "DDPG + fixes", ("04", "success_rate_image"), ddpg_04_image,
+            ("SourceSeeking-v0, image obs.", image_04, ("04", "success_rate_image"), ddpg_04_image,
              "source_seeking", None),
             ("SourceSeeking-v0", "scripted searcher", ("04", "baseline_success_rate"), "no training",
              "source_seeking_baseline", None),

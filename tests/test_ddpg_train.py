@@ -73,6 +73,36 @@ def test_gradient_feature_appends_a_unit_direction():
     env.close()
 
 
+def test_camera_vector_is_state_without_rays_plus_gradient_plus_pooled_frame():
+    from seeklib.experiments import source_seeking as ss
+
+    env = ss.env_factory("image", "shaped", camera_vector=True, image_size=32)(train=False)
+    raw = env.unwrapped
+    obs, _ = env.reset(seed=3)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([1.0, 0.0, 0.0], np.float32))
+    assert obs.shape == env.observation_space.shape == (23 + 3 + 3 * 16 * 16,)
+    assert env.observation_space.contains(obs)
+    inner = raw._obs()  # the state part is the env's state vector (no rays), the pixels its newest frame pooled
+    np.testing.assert_allclose(obs[:23], inner["state"], atol=1e-6)
+    frame = inner["image"][-3:].astype(np.float64)
+    assert obs[26] == pytest.approx(frame[0, :2, :2].mean() / 255.0, abs=1e-5)
+    assert obs[-1] == pytest.approx(frame[2, -2:, -2:].mean() / 255.0, abs=1e-5)
+    assert np.linalg.norm(obs[23:25]) == pytest.approx(1.0, abs=1e-4)
+    env.close()
+
+
+def test_camera_vector_refuses_an_env_with_range_finders():
+    import gymnasium as gym
+
+    from seeklib.experiments import source_seeking as ss
+
+    env = gym.make("seeklib/SourceSeeking-v0", obs_mode="image", image_state=True, image_size=32)
+    with pytest.raises(ValueError, match="n_rays=0"):
+        ss.CameraVector(env)
+    env.close()
+
+
 def test_run_variant_keeps_the_best_validation_snapshot(tmp_path):
     from seeklib.agents import load_agent
     from seeklib.experiments import source_seeking as ss

@@ -142,6 +142,64 @@ class GradientFeature(gym.ObservationWrapper):
         return np.concatenate([obs, [u[0], u[1], np.tanh(n * 100.0)]]).astype(np.float32)
 
 
+class CameraVector(gym.ObservationWrapper):
+    """Image mode for a vector policy: the camera's last frame plus the drone's own sensors, no range finders.
+
+    Needs ``obs_mode="image", image_state=True, n_rays=0`` (``env_factory(..., camera_vector=True)`` sets them).
+    The observation is one ``float32`` vector ``[state (23), gradient feature (3), pixels]``:
+
+    * ``state``: the heat sensor's ``log s`` and ``100 Delta log s``, odometry, the last action, the altitude and
+      the compass heading (the state vector of ``obs_mode="state"`` without its range finders);
+    * the gradient feature of ``GradientFeature`` (from the same readings);
+    * ``pixels``: the newest RGB frame, average-pooled by ``pool`` (32 x 32 -> 16 x 16 at ``pool=2``), scaled to
+      ``[0, 1]``, channel-first and flattened: ``3 * (H / pool) * (W / pool)`` numbers (768 at 32 x 32).
+
+    Why: the seed's image observation (4 frames, 4 raw readings) holds no heading and no odometry while the
+    actions are world-frame velocities, so a memoryless policy cannot tell which way it flies (notebook 04,
+    section 8). Here the camera is the only way to see a trunk; everything else a real drone knows about itself
+    (IMU, compass, altimeter) is given, as in state mode.
+    """
+
+    def __init__(self, env: gym.Env, pool: int = 2):
+        super().__init__(env)
+        from seeklib.envs.baselines import GradientSearcher
+
+        e = env.unwrapped
+        if getattr(e, "obs_mode", None) != "image" or not getattr(e, "image_state", False) or e.n_rays != 0:
+            raise ValueError("CameraVector needs obs_mode='image', image_state=True and n_rays=0")
+        frames, h, w = env.observation_space["image"].shape
+        if pool < 1 or h % pool or w % pool:
+            raise ValueError(f"pool must be a positive divisor of the frame size {h} x {w}, got {pool}")
+        self.pool = int(pool)
+        self.searcher = GradientSearcher(
+            obs_slices=e.obs_slices, max_speed=e.max_speed, max_vertical_speed=e.max_vertical_speed, dt=e.dt,
+            ceiling=e.ceiling, ray_range=e.ray_range, n_rays=0, alpha=e.alpha,
+        )  # fmt: skip
+        state = env.observation_space["state"]
+        n_pix = 3 * (h // pool) * (w // pool)
+        low = np.concatenate([state.low, -np.ones(3, np.float32), np.zeros(n_pix, np.float32)])
+        high = np.concatenate([state.high, np.ones(3, np.float32), np.ones(n_pix, np.float32)])
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+
+    def observation(self, obs):
+        state = np.asarray(obs["state"], np.float32)
+        g = self.searcher.gradient(state)
+        n = float(np.linalg.norm(g))
+        u = g / n if n > 1e-9 else np.zeros(2)
+        frame = np.asarray(obs["image"][-3:], np.float32)  # (3, H, W), the newest frame
+        k = self.pool
+        pix = frame.reshape(3, frame.shape[1] // k, k, frame.shape[2] // k, k).mean(axis=(2, 4)) / 255.0
+        return np.concatenate([state, [u[0], u[1], np.tanh(n * 100.0)], pix.ravel()]).astype(np.float32)
+
+
+#: State mode flying blind: the fixed setting's observation without the range finders -- what ``CameraVector``'s
+#: policy knows apart from its camera, so the two measure what the camera adds.
+BLIND_ENV: dict[str, Any] = {"grad_feature": True, "n_rays": 0}
+
+#: The image observation of the best image-mode setting (``CameraVector``): camera, heat sensor, odometry, compass.
+CAMERA_ENV: dict[str, Any] = {"camera_vector": True, "image_size": 32}
+
+
 def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | None = None, **env_kwargs):
     """A ``make_env(train: bool) -> gym.Env`` for ``seeklib.train.train``.
 
@@ -150,7 +208,8 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
         reward: ``"eq6"``, ``"eq16"``, ``"eq17"`` or ``"shaped"``.
         record: if a list, the training env is wrapped in ``VisitRecorder`` and appended to it.
         env_kwargs: passed to ``gymnasium.make`` (``image_size``, ``forest_size``, ...); ``grad_feature=True``
-            wraps the state observation in ``GradientFeature``.
+            wraps the state observation in ``GradientFeature``; ``camera_vector=True`` (with ``obs_mode="image"``)
+            gives the ``CameraVector`` observation.
     """
 
     register_envs()  # idempotent; also covers an install where ``import seeklib`` did not run __init__
@@ -158,9 +217,14 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
     def make_env(train: bool = True) -> gym.Env:
         kw = dict(env_kwargs)
         grad = kw.pop("grad_feature", False)
+        camera = kw.pop("camera_vector", False)
+        if camera:
+            kw.update(image_state=True, n_rays=0)
         env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, reward=reward, **kw)
         if grad:
             env = GradientFeature(env)
+        if camera:
+            env = CameraVector(env)
         if train and record is not None:
             env = VisitRecorder(env)
             record.append(env)
