@@ -86,9 +86,18 @@ def test_camera_vector_is_state_without_rays_plus_gradient_plus_pooled_frame():
     inner = raw._obs()  # the state part is the env's state vector (no rays), the pixels its newest frame pooled
     np.testing.assert_allclose(obs[:23], inner["state"], atol=1e-6)
     frame = inner["image"][-3:].astype(np.float64)
-    assert obs[26] == pytest.approx(frame[0, :2, :2].mean() / 255.0, abs=1e-5)
-    assert obs[-1] == pytest.approx(frame[2, -2:, -2:].mean() / 255.0, abs=1e-5)
+    assert obs[26] == pytest.approx(frame[0, :2, :2].mean() / 255.0 - 0.5, abs=1e-5)
+    assert obs[-1] == pytest.approx(frame[2, -2:, -2:].mean() / 255.0 - 0.5, abs=1e-5)
     assert np.linalg.norm(obs[23:25]) == pytest.approx(1.0, abs=1e-4)
+    env.close()
+
+    gray = ss.env_factory("image", "shaped", camera_vector=True, image_size=32, camera_pool=4, camera_gray=True)
+    env = gray(train=False)
+    obs, _ = env.reset(seed=3)
+    frame = env.unwrapped._obs()["image"][-3:].astype(np.float64)
+    luma = 0.299 * frame[0] + 0.587 * frame[1] + 0.114 * frame[2]
+    assert obs.shape == (23 + 3 + 8 * 8,)
+    assert obs[26] == pytest.approx(luma[:4, :4].mean() / 255.0 - 0.5, abs=1e-5)
     env.close()
 
 

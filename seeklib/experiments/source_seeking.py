@@ -151,16 +151,19 @@ class CameraVector(gym.ObservationWrapper):
     * ``state``: the heat sensor's ``log s`` and ``100 Delta log s``, odometry, the last action, the altitude and
       the compass heading (the state vector of ``obs_mode="state"`` without its range finders);
     * the gradient feature of ``GradientFeature`` (from the same readings);
-    * ``pixels``: the newest RGB frame, average-pooled by ``pool`` (32 x 32 -> 16 x 16 at ``pool=2``), scaled to
-      ``[0, 1]``, channel-first and flattened: ``3 * (H / pool) * (W / pool)`` numbers (768 at 32 x 32).
+    * ``pixels``: the newest frame -- RGB, or its luma if ``gray`` -- average-pooled by ``pool``, scaled to
+      ``[0, 1]`` and centred (``- 0.5``, range ``[-0.5, 0.5]``), channel-first and flattened:
+      ``c * (H / pool) * (W / pool)`` numbers, ``c`` = 3 or 1. ``CAMERA_ENV`` (lesson 04) takes 32 x 32 frames,
+      gray, ``pool=4``: 8 x 8 = 64 numbers, where a trunk 2 m ahead is about 1.5 pixels wide.
 
     Why: the seed's image observation (4 frames, 4 raw readings) holds no heading and no odometry while the
     actions are world-frame velocities, so a memoryless policy cannot tell which way it flies (notebook 04,
     section 8). Here the camera is the only way to see a trunk; everything else a real drone knows about itself
-    (IMU, compass, altimeter) is given, as in state mode.
+    (IMU, compass, altimeter) is given, as in state mode. The picture is small and centred because a vector policy
+    (an MLP) learns slowly when hundreds of pixels with a large common offset swamp the 26 numbers that steer it.
     """
 
-    def __init__(self, env: gym.Env, pool: int = 2):
+    def __init__(self, env: gym.Env, pool: int = 2, gray: bool = False):
         super().__init__(env)
         from seeklib.envs.baselines import GradientSearcher
 
@@ -170,15 +173,15 @@ class CameraVector(gym.ObservationWrapper):
         frames, h, w = env.observation_space["image"].shape
         if pool < 1 or h % pool or w % pool:
             raise ValueError(f"pool must be a positive divisor of the frame size {h} x {w}, got {pool}")
-        self.pool = int(pool)
+        self.pool, self.gray = int(pool), bool(gray)
         self.searcher = GradientSearcher(
             obs_slices=e.obs_slices, max_speed=e.max_speed, max_vertical_speed=e.max_vertical_speed, dt=e.dt,
             ceiling=e.ceiling, ray_range=e.ray_range, n_rays=0, alpha=e.alpha,
         )  # fmt: skip
         state = env.observation_space["state"]
-        n_pix = 3 * (h // pool) * (w // pool)
-        low = np.concatenate([state.low, -np.ones(3, np.float32), np.zeros(n_pix, np.float32)])
-        high = np.concatenate([state.high, np.ones(3, np.float32), np.ones(n_pix, np.float32)])
+        n_pix = (1 if gray else 3) * (h // pool) * (w // pool)
+        low = np.concatenate([state.low, -np.ones(3, np.float32), np.full(n_pix, -0.5, np.float32)])
+        high = np.concatenate([state.high, np.ones(3, np.float32), np.full(n_pix, 0.5, np.float32)])
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
 
     def observation(self, obs):
@@ -188,7 +191,10 @@ class CameraVector(gym.ObservationWrapper):
         u = g / n if n > 1e-9 else np.zeros(2)
         frame = np.asarray(obs["image"][-3:], np.float32)  # (3, H, W), the newest frame
         k = self.pool
-        pix = frame.reshape(3, frame.shape[1] // k, k, frame.shape[2] // k, k).mean(axis=(2, 4)) / 255.0
+        if self.gray:  # ITU-R 601 luma: brown trunks ~0.3, green ground ~0.5, sky ~0.7
+            frame = np.tensordot(np.array([0.299, 0.587, 0.114], np.float32), frame, axes=1)[None]
+        pix = frame.reshape(len(frame), frame.shape[1] // k, k, frame.shape[2] // k, k).mean(axis=(2, 4)) / 255.0
+        pix -= 0.5  # centred: a constant sky-and-ground picture should not act as a large bias
         return np.concatenate([state, [u[0], u[1], np.tanh(n * 100.0)], pix.ravel()]).astype(np.float32)
 
 
@@ -197,7 +203,7 @@ class CameraVector(gym.ObservationWrapper):
 BLIND_ENV: dict[str, Any] = {"grad_feature": True, "n_rays": 0}
 
 #: The image observation of the best image-mode setting (``CameraVector``): camera, heat sensor, odometry, compass.
-CAMERA_ENV: dict[str, Any] = {"camera_vector": True, "image_size": 32}
+CAMERA_ENV: dict[str, Any] = {"camera_vector": True, "image_size": 32, "camera_pool": 4, "camera_gray": True}
 
 
 def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | None = None, **env_kwargs):
@@ -218,13 +224,15 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
         kw = dict(env_kwargs)
         grad = kw.pop("grad_feature", False)
         camera = kw.pop("camera_vector", False)
+        kw_camera = {k: kw.pop(k) for k in ("camera_pool", "camera_gray") if k in kw}
+        kw_camera = {k.removeprefix("camera_"): v for k, v in kw_camera.items()}
         if camera:
             kw.update(image_state=True, n_rays=0)
         env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, reward=reward, **kw)
         if grad:
             env = GradientFeature(env)
         if camera:
-            env = CameraVector(env)
+            env = CameraVector(env, pool=kw_camera.get("pool", 2), gray=kw_camera.get("gray", False))
         if train and record is not None:
             env = VisitRecorder(env)
             record.append(env)
