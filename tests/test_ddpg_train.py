@@ -101,15 +101,21 @@ def test_camera_vector_is_state_without_rays_plus_gradient_plus_pooled_frame():
     env.close()
 
 
-def test_camera_vector_refuses_an_env_with_range_finders():
+def test_camera_vector_keeps_the_range_finders_only_when_asked():
     import gymnasium as gym
 
     from seeklib.experiments import source_seeking as ss
 
-    env = gym.make("seeklib/SourceSeeking-v0", obs_mode="image", image_state=True, image_size=32)
-    with pytest.raises(ValueError, match="n_rays=0"):
+    env = gym.make("seeklib/SourceSeeking-v0", obs_mode="image", image_size=32)
+    with pytest.raises(ValueError, match="image_state=True"):
         ss.CameraVector(env)
     env.close()
+    fused = ss.env_factory("image", "shaped", **ss.FUSION_ENV)(train=False)
+    obs, _ = fused.reset(seed=0)
+    rays = fused.unwrapped.obs_slices["ranges"]
+    assert obs.shape == (23 + 16 + 3 + 64,)
+    np.testing.assert_allclose(obs[rays], fused.unwrapped._obs()["state"][rays])
+    fused.close()
 
 
 def test_run_variant_keeps_the_best_validation_snapshot(tmp_path):

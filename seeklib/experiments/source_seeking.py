@@ -143,13 +143,15 @@ class GradientFeature(gym.ObservationWrapper):
 
 
 class CameraVector(gym.ObservationWrapper):
-    """Image mode for a vector policy: the camera's last frame plus the drone's own sensors, no range finders.
+    """Image mode for a vector policy: the camera's last frame plus the drone's own sensors.
 
-    Needs ``obs_mode="image", image_state=True, n_rays=0`` (``env_factory(..., camera_vector=True)`` sets them).
-    The observation is one ``float32`` vector ``[state (23), gradient feature (3), pixels]``:
+    Needs ``obs_mode="image", image_state=True`` (``env_factory(..., camera_vector=True)`` sets them, and
+    ``n_rays=0`` unless ``camera_rays=True``). The observation is one ``float32`` vector
+    ``[state (23 + n_rays), gradient feature (3), pixels]``:
 
     * ``state``: the heat sensor's ``log s`` and ``100 Delta log s``, odometry, the last action, the altitude and
-      the compass heading (the state vector of ``obs_mode="state"`` without its range finders);
+      the compass heading -- the state vector of ``obs_mode="state"``, whose range finders are there only if the
+      env has them (``n_rays``; lesson 04's camera runs have none, its fusion runs 16);
     * the gradient feature of ``GradientFeature`` (from the same readings);
     * ``pixels``: the newest frame -- RGB, or its luma if ``gray`` -- average-pooled by ``pool``, scaled to
       ``[0, 1]`` and centred (``- 0.5``, range ``[-0.5, 0.5]``), channel-first and flattened:
@@ -168,15 +170,15 @@ class CameraVector(gym.ObservationWrapper):
         from seeklib.envs.baselines import GradientSearcher
 
         e = env.unwrapped
-        if getattr(e, "obs_mode", None) != "image" or not getattr(e, "image_state", False) or e.n_rays != 0:
-            raise ValueError("CameraVector needs obs_mode='image', image_state=True and n_rays=0")
+        if getattr(e, "obs_mode", None) != "image" or not getattr(e, "image_state", False):
+            raise ValueError("CameraVector needs obs_mode='image' and image_state=True")
         frames, h, w = env.observation_space["image"].shape
         if pool < 1 or h % pool or w % pool:
             raise ValueError(f"pool must be a positive divisor of the frame size {h} x {w}, got {pool}")
         self.pool, self.gray = int(pool), bool(gray)
         self.searcher = GradientSearcher(
             obs_slices=e.obs_slices, max_speed=e.max_speed, max_vertical_speed=e.max_vertical_speed, dt=e.dt,
-            ceiling=e.ceiling, ray_range=e.ray_range, n_rays=0, alpha=e.alpha,
+            ceiling=e.ceiling, ray_range=e.ray_range, n_rays=e.n_rays, alpha=e.alpha,
         )  # fmt: skip
         state = env.observation_space["state"]
         n_pix = (1 if gray else 3) * (h // pool) * (w // pool)
@@ -205,6 +207,9 @@ BLIND_ENV: dict[str, Any] = {"grad_feature": True, "n_rays": 0}
 #: The image observation of the best image-mode setting (``CameraVector``): camera, heat sensor, odometry, compass.
 CAMERA_ENV: dict[str, Any] = {"camera_vector": True, "image_size": 32, "camera_pool": 4, "camera_gray": True}
 
+#: Camera *and* range finders: the rays see 5 m all around, the camera what falls between two rays ahead.
+FUSION_ENV: dict[str, Any] = {**CAMERA_ENV, "camera_rays": True}
+
 
 def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | None = None, **env_kwargs):
     """A ``make_env(train: bool) -> gym.Env`` for ``seeklib.train.train``.
@@ -215,7 +220,8 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
         record: if a list, the training env is wrapped in ``VisitRecorder`` and appended to it.
         env_kwargs: passed to ``gymnasium.make`` (``image_size``, ``forest_size``, ...); ``grad_feature=True``
             wraps the state observation in ``GradientFeature``; ``camera_vector=True`` (with ``obs_mode="image"``)
-            gives the ``CameraVector`` observation.
+            gives the ``CameraVector`` observation (options ``camera_pool``, ``camera_gray``, and ``camera_rays``
+            to keep the range finders).
     """
 
     register_envs()  # idempotent; also covers an install where ``import seeklib`` did not run __init__
@@ -226,8 +232,11 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
         camera = kw.pop("camera_vector", False)
         kw_camera = {k: kw.pop(k) for k in ("camera_pool", "camera_gray") if k in kw}
         kw_camera = {k.removeprefix("camera_"): v for k, v in kw_camera.items()}
+        rays = kw.pop("camera_rays", False)
         if camera:
-            kw.update(image_state=True, n_rays=0)
+            kw.update(image_state=True)
+            if not rays:
+                kw["n_rays"] = 0
         env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, reward=reward, **kw)
         if grad:
             env = GradientFeature(env)
