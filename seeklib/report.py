@@ -134,6 +134,7 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
         "04_ablation": "The fixes, one undone at a time",
         "04_long_training": "The fixed setting trained longer: validation success of DDPG and TD3 over seeds",
         "04_ddpg_vs_td3": "DDPG against TD3 on the same task",
+        "04_image_camera": "Image mode: TD3 with the camera and no range finders, flying blind, and with range finders",
     },
 }
 
