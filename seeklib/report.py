@@ -69,7 +69,7 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                           "baseline_success_rate": "pct", "total_steps": "int", "image_steps": "int",
                           "eval_forests": "int", "best_algo": "text", "best_steps": "int", "image_setting": "text",
                           "success_rate_image_listing": "pct", "image_listing_steps": "int",
-                          "blind_success_rate": "pct", "image_outcomes": "table",
+                          "blind_success_rate": "pct", "image_outcomes": "table", "success_rate_fusion": "pct",
                           "best_overall_setting": "text", "best_overall_success_rate": "pct",
                           "success_rate_ddpg_short": "pct", "success_rate_ddpg_long": "pct",
                           "success_rate_td3_long": "pct", "outcomes": "table",
