@@ -33,6 +33,38 @@ class RandomPolicy:
         return self.rng.uniform(-1.0, 1.0, size=3).astype(np.float32)
 
 
+def avoid_obstacles(
+    v: np.ndarray,
+    ranges: np.ndarray,
+    ray_dirs: np.ndarray,
+    safe_distance: float = 4.0,
+    stop_distance: float = 0.9,
+    brake_gain: float = 1.2,
+) -> np.ndarray:
+    """The range-finder safety filter: cap the horizontal velocity's component toward every near obstacle.
+
+    For every ray ``i`` that reads ``ranges[i] < safe_distance`` (m), the component of ``v`` along the ray's unit
+    direction ``ray_dirs[i]`` is capped at ``brake_gain * (ranges[i] - stop_distance)`` m/s (negative: back away).
+    The tangential part is kept, so the drone slides around a trunk instead of stopping in front of it; the
+    allowed speed falls linearly to zero at ``stop_distance``, a braking distance the velocity lag (0.4 s) can keep.
+
+    Args:
+        v: (2,) desired horizontal velocity, m/s.
+        ranges: (n_rays,) range-finder readings, m (``ray_range`` = nothing in range).
+        ray_dirs: (n_rays, 2) the rays' unit directions in the world frame.
+    Returns:
+        (2,) the filtered velocity, m/s.
+    """
+    v = np.asarray(v, dtype=np.float64).copy()
+    for i in np.flatnonzero(ranges < safe_distance):
+        u = ray_dirs[i]
+        allowed = brake_gain * (float(ranges[i]) - stop_distance)  # m/s toward the obstacle
+        toward = float(v @ u)
+        if toward > allowed:
+            v = v - (toward - allowed) * u
+    return v
+
+
 @dataclass
 class GradientSearcher:
     """Scripted signal-only searcher: least-squares gradient climbing with zig-zag and range-finder avoidance.
@@ -134,12 +166,7 @@ class GradientSearcher:
         v = desired * speed * self.max_speed  # desired horizontal velocity, m/s
         if self.n_rays:
             ranges = obs[sl["ranges"]].astype(np.float64) * self.ray_range
-            for i in np.flatnonzero(ranges < self.safe_distance):
-                u = self._ray_dirs[i]
-                allowed = self.brake_gain * (ranges[i] - self.stop_distance)  # m/s toward the obstacle
-                toward = float(v @ u)
-                if toward > allowed:
-                    v = v - (toward - allowed) * u
+            v = avoid_obstacles(v, ranges, self._ray_dirs, self.safe_distance, self.stop_distance, self.brake_gain)
         vmax = self.max_speed
         heading = v / vmax
         n = float(np.linalg.norm(heading))

@@ -200,6 +200,100 @@ class CameraVector(gym.ObservationWrapper):
         return np.concatenate([state, [u[0], u[1], np.tanh(n * 100.0)], pix.ravel()]).astype(np.float32)
 
 
+class SafetyFilter(gym.Wrapper):
+    """A velocity safety filter between the policy and the drone: the scripted searcher's avoidance, and a geofence.
+
+    The policy's action is turned into the velocity command the env would fly (clipped, horizontal part at most
+    unit length) and then filtered, as a shield (Alshiekh et al. 2018) or safety layer (Dalal et al. 2018) would:
+
+    * **range finders** -- ``seeklib.envs.baselines.avoid_obstacles``, the very filter of the scripted searcher,
+      on the newest range-finder readings of the observation (if the env has rays);
+    * **geofence** (``geofence=True``) -- the same cap with the area's border as the obstacle: the velocity toward
+      the nearest border along x and along y may be at most ``brake_gain * (b - border_margin)`` m/s, ``b`` the
+      distance to that border (m), from the drone's position (a GPS fix, ``info["position"]``; the policy never
+      sees it);
+    * **altitude band** -- the same cap toward the ground below ``floor`` + room and toward ``ceiling - floor``.
+
+    The filtered command is what the env flies and what its observation's ``last_action`` reports; the agent
+    stores its own action, so to the agent the filter is part of the environment's dynamics. ``info`` gains
+    ``filtered`` (the filter changed the command). Collisions and leaving the area stay possible (a trunk between
+    two rays, the velocity lag) and still end the episode with their penalty.
+    """
+
+    def __init__(self, env: gym.Env, *, geofence: bool = True, border_margin: float = 2.0, floor: float = 1.0,
+                 safe_distance: float = 4.0, stop_distance: float = 0.9, brake_gain: float = 1.2):  # fmt: skip
+        super().__init__(env)
+        e = env.unwrapped
+        if not hasattr(e, "obs_slices") or not hasattr(e, "forest_size"):
+            raise ValueError("SafetyFilter wraps seeklib/SourceSeeking-v0")
+        if border_margin < 0 or floor < 0 or stop_distance < 0 or brake_gain <= 0:
+            raise ValueError("border_margin, floor and stop_distance must be >= 0 and brake_gain > 0")
+        self.geofence, self.border_margin, self.floor = bool(geofence), float(border_margin), float(floor)
+        self.safe_distance, self.stop_distance, self.brake_gain = (
+            float(safe_distance),
+            float(stop_distance),
+            float(brake_gain),
+        )
+        ray = 2 * np.pi * np.arange(e.n_rays) / max(e.n_rays, 1)
+        self._ray_dirs = np.column_stack([np.cos(ray), np.sin(ray)])
+        self._ranges = np.full(e.n_rays, e.ray_range)
+        self._pos = np.zeros(3)
+        self.steps = self.interventions = 0  # over the wrapper's life: how often the filter changed the command
+
+    def _remember(self, obs, info) -> None:
+        e = self.env.unwrapped
+        state = obs["state"] if isinstance(obs, dict) else obs
+        if e.n_rays and state is not None:
+            self._ranges = np.asarray(state[e.obs_slices["ranges"]], np.float64) * e.ray_range
+        self._pos = np.asarray(info["position"], np.float64)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        e = self.env.unwrapped
+        if e.n_rays and isinstance(obs, dict) and "state" not in obs:
+            raise ValueError("SafetyFilter needs the range finders in the observation: use image_state=True")
+        self._remember(obs, info)
+        return obs, info
+
+    def filter(self, action) -> np.ndarray:
+        """The filtered action in [-1, 1]^3 for ``action`` (3,), from the newest readings and position."""
+        from seeklib.envs.baselines import avoid_obstacles
+
+        e = self.env.unwrapped
+        a = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+        if a.shape != (3,):
+            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        n = float(np.hypot(a[0], a[1]))
+        v = a[:2] * e.max_speed / max(n, 1.0)  # m/s, as the env flies it
+        if e.n_rays:
+            v = avoid_obstacles(v, self._ranges, self._ray_dirs, self.safe_distance, self.stop_distance,
+                                self.brake_gain)  # fmt: skip
+        if self.geofence:
+            half = e.forest_size / 2
+            for i in (0, 1):
+                side = 1.0 if v[i] > 0 else -1.0
+                allowed = self.brake_gain * (half - side * self._pos[i] - self.border_margin)
+                if side * v[i] > allowed:
+                    v[i] = side * allowed
+        vz = a[2] * e.max_vertical_speed
+        z = self._pos[2]
+        vz = min(vz, self.brake_gain * (e.ceiling - self.floor - z))  # toward the ceiling
+        vz = max(vz, -self.brake_gain * (z - self.floor))  # toward the ground
+        out = np.array([v[0] / e.max_speed, v[1] / e.max_speed, vz / e.max_vertical_speed])
+        return np.clip(out, -1.0, 1.0).astype(np.float32)
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+        applied = self.filter(action)
+        obs, reward, terminated, truncated, info = self.env.step(applied)
+        n = max(float(np.hypot(a[0], a[1])), 1.0)
+        info["filtered"] = bool(np.abs(applied - np.array([a[0] / n, a[1] / n, a[2]])).max() > 1e-6)
+        self.steps += 1
+        self.interventions += info["filtered"]
+        self._remember(obs, info)
+        return obs, reward, terminated, truncated, info
+
+
 #: State mode flying blind: the fixed setting's observation without the range finders -- what ``CameraVector``'s
 #: policy knows apart from its camera, so the two measure what the camera adds.
 BLIND_ENV: dict[str, Any] = {"grad_feature": True, "n_rays": 0}
@@ -221,7 +315,8 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
         env_kwargs: passed to ``gymnasium.make`` (``image_size``, ``forest_size``, ...); ``grad_feature=True``
             wraps the state observation in ``GradientFeature``; ``camera_vector=True`` (with ``obs_mode="image"``)
             gives the ``CameraVector`` observation (options ``camera_pool``, ``camera_gray``, and ``camera_rays``
-            to keep the range finders).
+            to keep the range finders); ``safety_filter=True`` (or a dict of its options) puts ``SafetyFilter``
+            between the policy and the drone.
     """
 
     register_envs()  # idempotent; also covers an install where ``import seeklib`` did not run __init__
@@ -233,11 +328,14 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
         kw_camera = {k: kw.pop(k) for k in ("camera_pool", "camera_gray") if k in kw}
         kw_camera = {k.removeprefix("camera_"): v for k, v in kw_camera.items()}
         rays = kw.pop("camera_rays", False)
+        shield = kw.pop("safety_filter", False)
         if camera:
             kw.update(image_state=True)
             if not rays:
                 kw["n_rays"] = 0
         env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, reward=reward, **kw)
+        if shield:
+            env = SafetyFilter(env, **(shield if isinstance(shield, dict) else {}))
         if grad:
             env = GradientFeature(env)
         if camera:
@@ -351,8 +449,9 @@ def held_out_success(
     The same forests as the scripted baseline (``seeklib.envs.baselines.evaluate_policy``). Training resets use
     the run's seed once and then the env's own generator, never these seeds. Returns ``success_rate``,
     ``collision_rate``, ``out_of_area_rate``, ``timeout_rate``, ``mean_steps``, ``mean_final_distance``,
-    ``eval_return_mean``, ``eval_return_std`` and ``eval_length_mean``. ``seed`` replaces ``HELD_OUT_SEED``
-    (``VALIDATION_SEED`` for model selection).
+    ``eval_return_mean``, ``eval_return_std`` and ``eval_length_mean``, and with ``env_kwargs["safety_filter"]``
+    ``filter_intervention_rate``, the fraction of steps at which ``SafetyFilter`` changed the policy's command.
+    ``seed`` replaces ``HELD_OUT_SEED`` (``VALIDATION_SEED`` for model selection).
     """
     from seeklib.envs.baselines import evaluate_policy
 
@@ -365,9 +464,12 @@ def held_out_success(
             env=env,
             progress=progress,
         )
+        shield = _find_wrapper(env, SafetyFilter)
     finally:
         env.close()
     out = res.summary()
+    if shield is not None:
+        out["filter_intervention_rate"] = shield.interventions / max(shield.steps, 1)
     returns = [e["return"] for e in res.episodes]
     out.update(
         eval_return_mean=float(np.mean(returns)),
@@ -378,6 +480,15 @@ def held_out_success(
     return out
 
 
+def _find_wrapper(env: gym.Env, kind: type):
+    """The first wrapper of type ``kind`` in ``env``'s chain, or ``None``."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, kind):
+            return env
+        env = env.env
+    return None
+
+
 def baseline_success(forests: int = 100, reward: str = "shaped", env_kwargs: dict | None = None) -> dict:
     """The scripted signal-only searcher (``seeklib.envs.baselines.GradientSearcher``) on the same forests."""
     from seeklib.envs.baselines import GradientSearcher, evaluate_policy
@@ -385,9 +496,13 @@ def baseline_success(forests: int = 100, reward: str = "shaped", env_kwargs: dic
     env = env_factory("state", reward, **(env_kwargs or {}))(train=False)
     try:
         res = evaluate_policy(GradientSearcher.for_env(env), forests, seed=HELD_OUT_SEED, env=env, progress=False)
+        shield = _find_wrapper(env, SafetyFilter)
     finally:
         env.close()
-    return {**res.summary(), "forests": forests}
+    out = {**res.summary(), "forests": forests}
+    if shield is not None:
+        out["filter_intervention_rate"] = shield.interventions / max(shield.steps, 1)
+    return out
 
 
 @torch.no_grad()

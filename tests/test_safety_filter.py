@@ -1,0 +1,94 @@
+"""The velocity safety filter of lesson 04: the searcher's range-finder avoidance, a geofence, an altitude band.
+
+Hand-computed values with the defaults ``safe_distance`` 4 m, ``stop_distance`` 0.9 m, ``brake_gain`` 1.2 /s,
+``border_margin`` 2 m, ``floor`` 1 m, on a 100 m forest (border at +-50 m), max speeds 4 and 1 m/s, ceiling 5 m.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from seeklib.envs.baselines import avoid_obstacles
+from seeklib.experiments import source_seeking as ss
+
+FOUR_RAYS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])  # east, north, west, south
+
+
+def test_avoid_obstacles_caps_only_the_component_toward_a_near_trunk():
+    # a trunk 2 m east: at most 1.2 * (2 - 0.9) = 1.32 m/s toward it
+    np.testing.assert_allclose(avoid_obstacles(np.array([4.0, 0.0]), np.array([2.0, 5, 5, 5]), FOUR_RAYS), [1.32, 0])
+    # the tangential (north) part of a diagonal command is kept: the drone slides past
+    np.testing.assert_allclose(avoid_obstacles(np.array([3.0, 4.0]), np.array([2.0, 5, 5, 5]), FOUR_RAYS), [1.32, 4])
+    # closer than the stop distance: back away at 1.2 * (0.5 - 0.9) = -0.48 m/s
+    np.testing.assert_allclose(avoid_obstacles(np.array([3.0, 4.0]), np.array([0.5, 5, 5, 5]), FOUR_RAYS), [-0.48, 4])
+    # a trunk beyond safe_distance, or behind the drone, changes nothing
+    np.testing.assert_allclose(avoid_obstacles(np.array([3.0, 4.0]), np.array([4.5, 5, 2, 5]), FOUR_RAYS), [3, 4])
+
+
+def open_field(**kw):
+    return ss.SafetyFilter(gym.make("seeklib/SourceSeeking-v0", tree_density=0.0), **kw)
+
+
+def test_geofence_and_altitude_band_hand_computed():
+    env = open_field()
+    env.reset(seed=0)
+    env._pos = np.array([46.0, 0.0, 2.0])
+    # 4 m from the east border: toward it at most 1.2 * (50 - 46 - 2) = 2.4 m/s = 0.6 of max speed
+    np.testing.assert_allclose(env.filter([1.0, 0.0, 0.0]), [0.6, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(env.filter([-1.0, 0.0, 0.0]), [-1.0, 0.0, 0.0], atol=1e-6)  # away: unchanged
+    env._pos = np.array([0.0, -49.0, 1.2])
+    # 1 m from the south border (inside the margin): pushed back north at 1.2 * (1 - 2) = -1.2 m/s southward
+    # 0.2 m above the floor: down at most 1.2 * 0.2 = 0.24 m/s
+    np.testing.assert_allclose(env.filter([0.0, -1.0, -1.0]), [0.0, 0.3, -0.24], atol=1e-6)
+    env._pos = np.array([0.0, 0.0, 3.9])
+    # up at most 1.2 * (5 - 1 - 3.9) = 0.12 m/s; a diagonal is scaled to unit length as the env flies it
+    np.testing.assert_allclose(env.filter([1.0, 1.0, 1.0]), [2**-0.5, 2**-0.5, 0.12], atol=1e-6)
+    env.close()
+
+
+def test_the_filtered_drone_never_leaves_the_area():
+    """Full speed east until the episode ends: unfiltered it leaves the area, filtered it stops at the fence."""
+    for shielded in (False, True):
+        env = open_field() if shielded else gym.make("seeklib/SourceSeeking-v0", tree_density=0.0)
+        env.reset(seed=3)
+        filtered = 0
+        while True:
+            _, _, terminated, truncated, info = env.step(np.array([1.0, 0.0, 0.0], np.float32))
+            filtered += info.get("filtered", False)
+            if terminated or truncated:
+                break
+        if shielded:
+            assert truncated and not info["out_of_area"] and not info["collision"]
+            assert 47.0 < info["position"][0] < 50.0 and filtered > 0
+            assert env.interventions == filtered and env.steps == info["step"]
+        else:
+            assert terminated and info["out_of_area"]
+        env.close()
+
+
+def test_safety_filter_through_env_factory_and_held_out_success():
+    """``safety_filter=True`` wraps the raw env (before the feature wrappers) and reports how often it acted."""
+    make = ss.env_factory("state", "shaped", safety_filter=True, **ss.FIXED_ENV)
+    env = make(train=False)
+    assert isinstance(env, ss.GradientFeature) and isinstance(env.env, ss.SafetyFilter)
+    assert env.observation_space.shape == (39 + 3,)
+    env.close()
+    fused = ss.env_factory("image", "shaped", safety_filter={"geofence": False}, **ss.FUSION_ENV)(train=False)
+    assert isinstance(fused.env, ss.SafetyFilter) and not fused.env.geofence
+    fused.close()
+    base = ss.baseline_success(forests=2, env_kwargs={"safety_filter": True})
+    assert 0.0 <= base["filter_intervention_rate"] <= 1.0 and base["forests"] == 2
+
+
+def test_safety_filter_refuses_what_it_cannot_filter():
+    with pytest.raises(ValueError, match="SourceSeeking-v0"):
+        ss.SafetyFilter(gym.make("Pendulum-v1"))
+    with pytest.raises(ValueError, match="image_state=True"):
+        ss.SafetyFilter(gym.make("seeklib/SourceSeeking-v0", obs_mode="image", image_size=16)).reset(seed=0)
+    with pytest.raises(ValueError, match="brake_gain"):
+        open_field(brake_gain=0.0)
+    env = open_field()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        env.filter([1.0, 0.0])
+    env.close()
