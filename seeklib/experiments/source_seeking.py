@@ -304,6 +304,9 @@ CAMERA_ENV: dict[str, Any] = {"camera_vector": True, "image_size": 32, "camera_p
 #: Camera *and* range finders: the rays see 5 m all around, the camera what falls between two rays ahead.
 FUSION_ENV: dict[str, Any] = {**CAMERA_ENV, "camera_rays": True}
 
+#: Camera and range finders, trained and flown behind ``SafetyFilter`` (range-finder avoidance, geofence, altitude).
+FILTERED_FUSION_ENV: dict[str, Any] = {**FUSION_ENV, "safety_filter": True}
+
 
 def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | None = None, **env_kwargs):
     """A ``make_env(train: bool) -> gym.Env`` for ``seeklib.train.train``.
