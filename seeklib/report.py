@@ -71,6 +71,9 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                           "success_rate_image_listing": "pct", "image_listing_steps": "int",
                           "blind_success_rate": "pct", "image_outcomes": "table", "success_rate_fusion": "pct",
                           "best_overall_setting": "text", "best_overall_success_rate": "pct",
+                          "filter_outcomes": "table", "baseline_filtered_success_rate": "pct",
+                          "best_unfiltered_setting": "text", "best_unfiltered_success_rate": "pct",
+                          "success_rate_trained_filtered": "pct",
                           "success_rate_ddpg_short": "pct", "success_rate_ddpg_long": "pct",
                           "success_rate_td3_long": "pct", "outcomes": "table",
                           # the tables that answer the seed's section 4.2, placed in the report's section 4
@@ -135,6 +138,7 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
         "04_long_training": "The fixed setting trained longer: validation success of DDPG and TD3 over seeds",
         "04_ddpg_vs_td3": "DDPG against TD3 on the same task",
         "04_image_camera": "Image mode: TD3 with the camera and no range finders, flying blind, and with range finders",
+        "04_safety_filter": "The learned policies behind the scripted searcher's safety filter, with a geofence",
     },
 }
 
@@ -461,6 +465,8 @@ class ReportContext:
         ddpg_04_image = f"{self.metric('04', 'image_steps')} steps"
         image_04 = self.value("04", "image_setting")
         image_04 = image_04 if isinstance(image_04, str) else "DDPG + fixes, listing nets"
+        best_all_04 = self.value("04", "best_overall_setting")
+        best_all_04 = best_all_04 if isinstance(best_all_04, str) else "best setting of lesson 04"
         # (task, method, this project's metric, its budget, key into SEED_RESULTS, key into ANCHORS or None)
         rows = [
             ("Hopper-v5", "TD3", ("06", "hopper_eval_return"), f"{steps_hopper} steps", "hopper", "hopper"),
@@ -477,6 +483,10 @@ class ReportContext:
              "source_seeking", None),
             ("SourceSeeking-v0", "scripted searcher", ("04", "baseline_success_rate"), "no training",
              "source_seeking_baseline", None),
+            ("SourceSeeking-v0", f"best of all: {best_all_04}", ("04", "best_overall_success_rate"), ddpg_04,
+             "source_seeking", None),
+            ("SourceSeeking-v0", "scripted searcher + safety filter", ("04", "baseline_filtered_success_rate"),
+             "no training", "source_seeking_baseline", None),
         ]  # fmt: skip
         out = [
             "| task | method | this project | budget | target (issue) | seed report | seed budget | "

@@ -152,9 +152,11 @@ def test_train_run_keeps_its_own_training_time(tmp_path):
     assert json.loads((run_dir / "train_time.json").read_text())["steps"] == 150
 
 
-def test_committed_best_policy_reproduces_its_success_rate():
-    """Lesson 04's best policy (figures/04_best_policy.pt, written by the report run) loads with
-    ``seeklib.load_agent`` and scores on the same held-out forests exactly what its sidecar says."""
+@pytest.mark.parametrize("name", ["04_best_policy", "04_best_overall_policy"])
+def test_committed_best_policy_reproduces_its_success_rate(name):
+    """Lesson 04's best state-mode policy and its best policy of all settings (``figures/<name>.pt``, written by
+    the report run) load with ``seeklib.load_agent`` and score on the same held-out forests, in the setting their
+    sidecar names (observation, safety filter), exactly what the sidecar says."""
     import json
     from pathlib import Path
 
@@ -162,9 +164,10 @@ def test_committed_best_policy_reproduces_its_success_rate():
     from seeklib.experiments import source_seeking as ss
 
     fig = Path(__file__).resolve().parent.parent / "figures"
-    if not (fig / "04_best_policy.pt").exists():
-        pytest.skip("no committed best policy yet (lesson 04 not run in the report profile)")
-    meta = json.loads((fig / "04_best_policy.json").read_text())["metrics"]
-    agent = seeklib.load_agent(fig / "04_best_policy.pt", device="cpu")
-    res = ss.held_out_success(agent, forests=meta["forests"], env_kwargs=meta["env_kwargs"])
+    if not (fig / f"{name}.pt").exists():
+        pytest.skip(f"no committed {name} yet (lesson 04 not run in the report profile)")
+    meta = json.loads((fig / f"{name}.json").read_text())["metrics"]
+    agent = seeklib.load_agent(fig / f"{name}.pt", device="cpu")
+    res = ss.held_out_success(agent, obs_mode=meta.get("obs_mode", "state"), forests=meta["forests"],
+                              env_kwargs=meta["env_kwargs"])  # fmt: skip
     assert res["success_rate"] == pytest.approx(meta["success_rate"])

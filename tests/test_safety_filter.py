@@ -60,7 +60,7 @@ def test_the_filtered_drone_never_leaves_the_area():
         if shielded:
             assert truncated and not info["out_of_area"] and not info["collision"]
             assert 47.0 < info["position"][0] < 50.0 and filtered > 0
-            assert env.interventions == filtered and env.steps == info["step"]
+            assert env.interventions == env.horizontal_interventions == filtered and env.steps == info["step"]
         else:
             assert terminated and info["out_of_area"]
         env.close()
@@ -92,3 +92,31 @@ def test_safety_filter_refuses_what_it_cannot_filter():
     with pytest.raises(ValueError, match=r"shape \(3,\)"):
         env.filter([1.0, 0.0])
     env.close()
+
+
+def test_held_out_cached_measures_a_checkpoint_once_per_setting(tmp_path):
+    import json
+
+    from seeklib.checkpoint import load_checkpoint, save_checkpoint
+
+    cfg = {**ss.FIXED_CONFIG, "learning_starts": 32, "hidden": [16]}
+    out = ss.run_variant("t", cfg, root=tmp_path, total_steps=64, forests=1, env_kwargs=ss.FIXED_ENV, progress=False,
+                         select_every=64, select_forests=1)  # fmt: skip
+    run_dir = out["run_dir"]
+    kw = dict(forests=1, env_kwargs={**ss.FIXED_ENV, "safety_filter": True})
+    first = ss.held_out_cached(run_dir, **kw)
+    assert 0.0 <= first["filter_intervention_rate"] <= 1.0
+    cache = tmp_path / "t_s0" / "heldout_env.json"
+    assert len(json.loads(cache.read_text())) == 1
+    again = ss.held_out_cached(run_dir, **kw)  # cached: the same numbers, no new entry
+    assert {k: again[k] for k in ("success_rate", "mean_steps", "wall_time_s")} == {
+        k: first[k] for k in ("success_rate", "mean_steps", "wall_time_s")
+    }
+    assert len(json.loads(cache.read_text())) == 1
+    ss.held_out_cached(run_dir, forests=1, env_kwargs=ss.FIXED_ENV)  # another setting: a new entry
+    assert len(json.loads(cache.read_text())) == 2
+    ckpt = load_checkpoint(tmp_path / "t_s0" / "best.pt")
+    ckpt["train"] = {"step": 1}  # a different checkpoint file: measured again
+    save_checkpoint(tmp_path / "t_s0" / "best.pt", ckpt)
+    ss.held_out_cached(run_dir, **kw)
+    assert len(json.loads(cache.read_text())) == 3

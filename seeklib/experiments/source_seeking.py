@@ -216,7 +216,8 @@ class SafetyFilter(gym.Wrapper):
 
     The filtered command is what the env flies and what its observation's ``last_action`` reports; the agent
     stores its own action, so to the agent the filter is part of the environment's dynamics. ``info`` gains
-    ``filtered`` (the filter changed the command). Collisions and leaving the area stay possible (a trunk between
+    ``filtered`` (the filter changed the command) and ``filtered_horizontal`` (it changed the horizontal velocity:
+    avoidance or geofence, not only the altitude band). Collisions and leaving the area stay possible (a trunk between
     two rays, the velocity lag) and still end the episode with their penalty.
     """
 
@@ -238,7 +239,8 @@ class SafetyFilter(gym.Wrapper):
         self._ray_dirs = np.column_stack([np.cos(ray), np.sin(ray)])
         self._ranges = np.full(e.n_rays, e.ray_range)
         self._pos = np.zeros(3)
-        self.steps = self.interventions = 0  # over the wrapper's life: how often the filter changed the command
+        # over the wrapper's life: how often the filter changed the command, and its horizontal part (the steering)
+        self.steps = self.interventions = self.horizontal_interventions = 0
 
     def _remember(self, obs, info) -> None:
         e = self.env.unwrapped
@@ -287,9 +289,12 @@ class SafetyFilter(gym.Wrapper):
         applied = self.filter(action)
         obs, reward, terminated, truncated, info = self.env.step(applied)
         n = max(float(np.hypot(a[0], a[1])), 1.0)
-        info["filtered"] = bool(np.abs(applied - np.array([a[0] / n, a[1] / n, a[2]])).max() > 1e-6)
+        change = np.abs(applied - np.array([a[0] / n, a[1] / n, a[2]]))
+        info["filtered"] = bool(change.max() > 1e-6)
+        info["filtered_horizontal"] = bool(change[:2].max() > 1e-6)
         self.steps += 1
         self.interventions += info["filtered"]
+        self.horizontal_interventions += info["filtered_horizontal"]
         self._remember(obs, info)
         return obs, reward, terminated, truncated, info
 
@@ -453,7 +458,8 @@ def held_out_success(
     the run's seed once and then the env's own generator, never these seeds. Returns ``success_rate``,
     ``collision_rate``, ``out_of_area_rate``, ``timeout_rate``, ``mean_steps``, ``mean_final_distance``,
     ``eval_return_mean``, ``eval_return_std`` and ``eval_length_mean``, and with ``env_kwargs["safety_filter"]``
-    ``filter_intervention_rate``, the fraction of steps at which ``SafetyFilter`` changed the policy's command.
+    ``filter_intervention_rate``, the fraction of steps at which ``SafetyFilter`` changed the policy's horizontal
+    command (avoidance, geofence), and ``filter_any_rate``, the fraction at which it changed any part of it.
     ``seed`` replaces ``HELD_OUT_SEED`` (``VALIDATION_SEED`` for model selection).
     """
     from seeklib.envs.baselines import evaluate_policy
@@ -472,7 +478,8 @@ def held_out_success(
         env.close()
     out = res.summary()
     if shield is not None:
-        out["filter_intervention_rate"] = shield.interventions / max(shield.steps, 1)
+        out["filter_intervention_rate"] = shield.horizontal_interventions / max(shield.steps, 1)
+        out["filter_any_rate"] = shield.interventions / max(shield.steps, 1)
     returns = [e["return"] for e in res.episodes]
     out.update(
         eval_return_mean=float(np.mean(returns)),
@@ -481,6 +488,40 @@ def held_out_success(
         forests=forests,
     )
     return out
+
+
+def held_out_cached(
+    run_dir: str | Path,
+    *,
+    obs_mode: str = "state",
+    reward: str = "shaped",
+    forests: int = 100,
+    env_kwargs: dict | None = None,
+    checkpoint: str = "best.pt",
+) -> dict[str, float]:
+    """``held_out_success`` of a run's ``checkpoint``, reloaded with ``load_agent``, under ``env_kwargs``.
+
+    For measuring a trained policy in another setting than it was trained in (behind ``SafetyFilter``, say).
+    Cached in ``run_dir/heldout_env.json`` under the setting and the checkpoint's SHA-256, so a retrained run is
+    measured again and a finished one is not.
+    """
+    import hashlib
+    import json
+
+    from seeklib.agents import load_agent
+    from seeklib.figures import _write_json
+
+    path = Path(run_dir) / checkpoint
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    key = json.dumps({"ckpt": digest, "forests": forests, "obs_mode": obs_mode, "reward": reward,
+                      "env": env_kwargs or {}}, sort_keys=True)  # fmt: skip
+    cache_path = Path(run_dir) / "heldout_env.json"
+    cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
+    if key not in cache:
+        agent = load_agent(path, device="cpu")
+        cache[key] = held_out_success(agent, obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs)
+        _write_json(cache_path, cache)
+    return cache[key]
 
 
 def _find_wrapper(env: gym.Env, kind: type):
@@ -504,7 +545,8 @@ def baseline_success(forests: int = 100, reward: str = "shaped", env_kwargs: dic
         env.close()
     out = {**res.summary(), "forests": forests}
     if shield is not None:
-        out["filter_intervention_rate"] = shield.interventions / max(shield.steps, 1)
+        out["filter_intervention_rate"] = shield.horizontal_interventions / max(shield.steps, 1)
+        out["filter_any_rate"] = shield.interventions / max(shield.steps, 1)
     return out
 
 
