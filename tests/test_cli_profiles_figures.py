@@ -51,6 +51,24 @@ def test_cli_trains_and_resumes(tmp_path):
     assert (tmp_path / "eval.csv").read_text().count("\n") == 4  # header + 300, 600, 900
 
 
+def test_cli_trains_lesson_04s_best_setting_with_its_wrappers(tmp_path):
+    """``--env_kwargs`` reaches lesson 04's observation and filter wrappers, so its best setting runs from the CLI."""
+    out = run_cli("--env_name", "seeklib/SourceSeeking-v0", "--algo", "td3", "--run_dir", str(tmp_path),
+                  "--total_steps", "60", "--set", "learning_starts=30", "--eval_every", "60", "--eval_episodes", "1",
+                  "--no_progress", "--env_kwargs", "obs_mode=image", "camera_vector=True", "camera_rays=True",
+                  "image_size=32", "camera_pool=4", "camera_gray=True", "safety_filter=True")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["env_kwargs"]["safety_filter"] is True
+    from seeklib.envs import make_env
+
+    env = make_env("seeklib/SourceSeeking-v0", **config["env_kwargs"])
+    assert env.observation_space.shape == (23 + 16 + 3 + 64,)
+    env.close()
+    bad = run_cli("--env_name", "seeklib/SourceSeeking-v0", "--env_kwargs", "safety_filter={'brake_gain': 0}")
+    assert bad.returncode == 2 and "brake_gain" in bad.stderr, bad.stderr
+
+
 def test_profiles():
     assert PROFILES == ("smoke", "tutorial", "report", "paper")
     with pytest.raises(ValueError, match="valid profiles: smoke, tutorial, report, paper"):

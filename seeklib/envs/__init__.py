@@ -45,8 +45,19 @@ def check_env_id(env_id: str) -> str:
     )
 
 
+#: ``seeklib/SourceSeeking-v0`` options that are wrappers of lesson 04 (``seeklib.experiments.source_seeking``), not
+#: arguments of the env itself: ``make_env`` builds them with ``env_factory``.
+WRAPPER_KEYS = frozenset(
+    {"grad_feature", "camera_vector", "camera_pool", "camera_gray", "camera_rays", "safety_filter"}
+)
+
+
 def make_env(env_id: str, *, train: bool = True, seed: int | None = None, **kwargs) -> gym.Env:
     """Build ``env_id``; ``train=False`` gives the evaluation variant (Atari: real score, no life loss).
+
+    For ``seeklib/SourceSeeking-v0``, ``kwargs`` may also hold lesson 04's wrapper options (``WRAPPER_KEYS``:
+    ``grad_feature``, ``camera_vector``, ``camera_*``, ``safety_filter``), so its best setting trains from the
+    command line: ``--env_kwargs obs_mode=image camera_vector=True camera_rays=True safety_filter=True ...``.
 
     ``seed`` seeds the action space; the first ``reset(seed=...)`` seeds the dynamics.
     """
@@ -55,6 +66,12 @@ def make_env(env_id: str, *, train: bool = True, seed: int | None = None, **kwar
         from seeklib.envs.atari import make_atari
 
         env = make_atari(env_id, train=train, **kwargs)
+    elif env_id == SOURCE_SEEKING_ID and WRAPPER_KEYS & set(kwargs):
+        # lesson 04's observation and filter wrappers, exactly as the notebooks build them
+        from seeklib.experiments.source_seeking import env_factory
+
+        kw = dict(kwargs)
+        env = env_factory(kw.pop("obs_mode", "state"), kw.pop("reward", "shaped"), **kw)(train=False)
     else:
         env = gym.make(env_id, **kwargs)
     if seed is not None:

@@ -193,6 +193,10 @@ class SourceSeekingEnv(gym.Env):
     ``substeps``             2        collision checks per control step (no tunnelling through trunks)
     ``gamma``                0.99     discount used by the shaping term (set it to the agent's)
     =======================  =======  ===============================================================
+
+    ``seeklib.envs.make_env`` (and so ``python -m seeklib.run --env_kwargs ...``) also takes lesson 04's wrapper
+    options (``seeklib.experiments.source_seeking``): ``grad_feature`` (``GradientFeature``), ``camera_vector`` with
+    ``camera_pool``, ``camera_gray``, ``camera_rays`` (``CameraVector``) and ``safety_filter`` (``SafetyFilter``).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
