@@ -48,7 +48,7 @@ def check_env_id(env_id: str) -> str:
 #: ``seeklib/SourceSeeking-v0`` options that are wrappers of lesson 04 (``seeklib.experiments.source_seeking``), not
 #: arguments of the env itself: ``make_env`` builds them with ``env_factory``.
 WRAPPER_KEYS = frozenset(
-    {"grad_feature", "camera_vector", "camera_pool", "camera_gray", "camera_rays", "safety_filter"}
+    {"grad_feature", "camera_vector", "camera_pool", "camera_gray", "camera_rays", "safety_filter", "gps"}
 )
 
 

@@ -299,6 +299,37 @@ class SafetyFilter(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class PositionFeature(gym.Wrapper):
+    """Append the drone's horizontal position in the area, ``(x, y) / (forest_size / 2)`` in [-1, 1], to a vector
+    observation: the GPS fix that ``SafetyFilter``'s geofence reads, given to the policy instead.
+
+    The area is centred on the origin, so the feature says how far each border is (1 or -1: on it). It holds
+    nothing about the person: the source is drawn anew, anywhere in the area, in every forest.
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+            raise ValueError("PositionFeature needs a vector observation (obs_mode='state' or CameraVector)")
+        self.half = env.unwrapped.forest_size / 2
+        low = np.concatenate([space.low, -np.ones(2, np.float32)])
+        high = np.concatenate([space.high, np.ones(2, np.float32)])
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+
+    def _append(self, obs, info):
+        xy = np.clip(np.asarray(info["position"][:2], np.float32) / self.half, -1.0, 1.0)
+        return np.concatenate([obs, xy]).astype(np.float32)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return self._append(obs, info), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._append(obs, info), reward, terminated, truncated, info
+
+
 #: State mode flying blind: the fixed setting's observation without the range finders -- what ``CameraVector``'s
 #: policy knows apart from its camera, so the two measure what the camera adds.
 BLIND_ENV: dict[str, Any] = {"grad_feature": True, "n_rays": 0}
@@ -312,6 +343,9 @@ FUSION_ENV: dict[str, Any] = {**CAMERA_ENV, "camera_rays": True}
 #: Camera and range finders, trained and flown behind ``SafetyFilter`` (range-finder avoidance, geofence, altitude).
 FILTERED_FUSION_ENV: dict[str, Any] = {**FUSION_ENV, "safety_filter": True}
 
+#: Camera and range finders, and the GPS fix in the observation (``PositionFeature``), with no filter.
+GPS_FUSION_ENV: dict[str, Any] = {**FUSION_ENV, "gps": True}
+
 
 def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | None = None, **env_kwargs):
     """A ``make_env(train: bool) -> gym.Env`` for ``seeklib.train.train``.
@@ -324,7 +358,7 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
             wraps the state observation in ``GradientFeature``; ``camera_vector=True`` (with ``obs_mode="image"``)
             gives the ``CameraVector`` observation (options ``camera_pool``, ``camera_gray``, and ``camera_rays``
             to keep the range finders); ``safety_filter=True`` (or a dict of its options) puts ``SafetyFilter``
-            between the policy and the drone.
+            between the policy and the drone; ``gps=True`` appends ``PositionFeature`` (last).
     """
 
     register_envs()  # idempotent; also covers an install where ``import seeklib`` did not run __init__
@@ -337,6 +371,7 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
         kw_camera = {k.removeprefix("camera_"): v for k, v in kw_camera.items()}
         rays = kw.pop("camera_rays", False)
         shield = kw.pop("safety_filter", False)
+        gps = kw.pop("gps", False)
         if camera:
             kw.update(image_state=True)
             if not rays:
@@ -348,6 +383,8 @@ def env_factory(obs_mode: str = "state", reward: str = "shaped", record: list | 
             env = GradientFeature(env)
         if camera:
             env = CameraVector(env, pool=kw_camera.get("pool", 2), gray=kw_camera.get("gray", False))
+        if gps:
+            env = PositionFeature(env)
         if train and record is not None:
             env = VisitRecorder(env)
             record.append(env)
