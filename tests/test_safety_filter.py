@@ -120,3 +120,19 @@ def test_held_out_cached_measures_a_checkpoint_once_per_setting(tmp_path):
     save_checkpoint(tmp_path / "t_s0" / "best.pt", ckpt)
     ss.held_out_cached(run_dir, **kw)
     assert len(json.loads(cache.read_text())) == 3
+
+
+def test_position_feature_appends_the_gps_fix_in_units_of_the_half_side():
+    env = ss.env_factory("state", "shaped", gps=True, **ss.FIXED_ENV)(train=False)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (39 + 3 + 2,) and env.observation_space.contains(obs)
+    np.testing.assert_allclose(obs[-2:], np.asarray(info["position"][:2]) / 50.0, rtol=1e-6)
+    obs, *_, info = env.step(np.array([1.0, 0.0, 0.0], np.float32))
+    np.testing.assert_allclose(obs[-2:], np.asarray(info["position"][:2]) / 50.0, rtol=1e-6)
+    np.testing.assert_allclose(obs[:-2], env.env.observation(env.unwrapped._obs()), rtol=1e-6)  # the rest unchanged
+    env.close()
+    fused = ss.env_factory("image", "shaped", **ss.GPS_FUSION_ENV)(train=False)
+    assert fused.observation_space.shape == (23 + 16 + 3 + 64 + 2,)
+    fused.close()
+    with pytest.raises(ValueError, match="vector observation"):
+        ss.PositionFeature(gym.make("seeklib/SourceSeeking-v0", obs_mode="image", image_size=16))
