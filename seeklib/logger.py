@@ -9,10 +9,13 @@ union of every key logged; a resumed run drops rows past the checkpoint so no ro
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from pathlib import Path
 from typing import Any
+
+from seeklib.runs import ConfigMismatchError, config_differences
 
 PROGRESS_FIELDS = ["step", "episode_return", "episode_length"]
 EVAL_FIELDS = ["step", "eval_return_mean", "eval_return_std"]
@@ -26,10 +29,12 @@ class CsvLog:
         self.fields = list(base_fields)
         self.rows: list[dict[str, Any]] = []
         if path.exists():
-            with path.open(newline="") as f:
-                reader = csv.DictReader(f)
-                self.fields = list(reader.fieldnames or base_fields)
-                self.rows = list(reader)
+            text = path.read_text()
+            if text and not text.endswith("\n"):  # a row torn by a kill mid-write: drop the fragment
+                text = text[: text.rfind("\n") + 1]
+            reader = csv.DictReader(io.StringIO(text, newline=""))
+            self.fields = list(reader.fieldnames or base_fields)
+            self.rows = [r for r in reader if None not in r.values() and r.get("step") not in (None, "")]
 
     def truncate_after(self, step: int) -> None:
         """Drop rows logged after ``step`` (they belong to work the checkpoint does not hold)."""
@@ -52,8 +57,10 @@ class CsvLog:
             self.fields += new
             self._rewrite()
             return
-        with self.path.open("a", newline="") as f:
-            csv.DictWriter(f, fieldnames=self.fields).writerow(row)
+        line = io.StringIO(newline="")
+        csv.DictWriter(line, fieldnames=self.fields).writerow(row)
+        with self.path.open("a", newline="") as f:  # one write call per row: a kill tears at most this row
+            f.write(line.getvalue())
 
 
 def _fmt(v: Any) -> Any:
@@ -68,13 +75,24 @@ class RunLogger:
     Args:
         run_dir: folder of the run (created).
         config: JSON-serialisable settings written to ``config.json``.
-        resume: keep existing CSVs (truncated later by ``truncate_after``) instead of starting afresh.
+        resume: keep existing CSVs (truncated later by ``truncate_after``) instead of starting afresh; an
+            existing ``config.json`` must then equal ``config`` but for ``seeklib.runs.RESUMABLE_KEYS``, else
+            ``ConfigMismatchError`` names the keys that differ.
         tensorboard: also write TensorBoard scalars (needs ``pip install seeklib[tensorboard]``).
     """
 
     def __init__(self, run_dir: str | Path, config: dict[str, Any], resume: bool = False, tensorboard: bool = False):
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        old_config = self.run_dir / "config.json"
+        if resume and old_config.exists():
+            diff = config_differences(json.loads(old_config.read_text()), config)
+            if diff:
+                raise ConfigMismatchError(
+                    f"refusing to resume {self.run_dir}: its config.json differs from the one asked for in "
+                    f"{len(diff)} key(s): " + "; ".join(diff) + ". Resume with the run's own settings, or start "
+                    "a new run directory."
+                )
         if not resume:
             for name in ("progress.csv", "eval.csv"):
                 (self.run_dir / name).unlink(missing_ok=True)

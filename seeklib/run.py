@@ -1,9 +1,10 @@
 """The seed's command line: ``python -m seeklib.run --env_name BreakoutNoFrameskip-v4``.
 
 Discrete action spaces default to D3QN, continuous ones to TD3, ``seeklib/SourceSeeking-v0`` to DDPG.
-A run directory (default ``runs/<env>__<algo>__<seed>``) receives config.json, progress.csv, eval.csv and
-checkpoint.pt; ``--resume`` continues from its checkpoint. Bad names or values end with one line that
-lists what is valid, and exit status 2.
+A run directory (default ``$SEEKLIB_RUN_ROOT/<env>__<algo>__<seed>``, the root ``runs/`` unless set) receives
+config.json, provenance.json, progress.csv, eval.csv and checkpoint.pt; ``--resume`` continues from its
+checkpoint and refuses a run whose config differs. SIGTERM or SIGINT write a last checkpoint and stop (exit
+status 128 + signal). Bad names or values end with one line that lists what is valid, and exit status 2.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", choices=list(ALGOS), default=None, help="default: by action space")
     p.add_argument("--total_steps", type=int, default=None, help="environment steps (default: the agent's)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--run_dir", default=None, help="default runs/<env>__<algo>__<seed>")
+    p.add_argument("--run_dir", default=None, help="default $SEEKLIB_RUN_ROOT/<env>__<algo>__<seed> (root: runs/)")
     p.add_argument("--resume", action="store_true", help="continue from run_dir/checkpoint.pt")
     p.add_argument("--device", default="auto", choices=list(DEVICES))
     p.add_argument(
@@ -65,6 +66,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="steps between evaluations (default 5,000 as seed 004; D3QN on Atari: 50,000)",
     )
     p.add_argument("--eval_episodes", type=int, default=10, help="noise-free episodes per evaluation")
+    p.add_argument("--checkpoint_every", type=int, default=None, help="steps between checkpoints (default: the loop's)")
+    p.add_argument(
+        "--eval_epsilon",
+        type=float,
+        default=0.001,
+        help="D3QN on Atari: random-action rate in evaluation (0 = greedy; 0.001 stops a greedy policy looping)",
+    )
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="agent config overrides")
     p.add_argument(
         "--env_kwargs",
@@ -98,7 +106,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError) as err:
         parser.error(f"bad --env_kwargs for {args.env_name}: {err}")
     algo = args.algo or default_algo(args.env_name, probe)
-    run_dir = Path(args.run_dir or f"runs/{args.env_name.replace('/', '_')}__{algo}__{args.seed}")
+    from seeklib.runs import ConfigMismatchError, run_root
+
+    run_dir = Path(args.run_dir or run_root() / f"{args.env_name.replace('/', '_')}__{algo}__{args.seed}")
+    print(f"run directory: {run_dir.resolve()}{' (resuming)' if args.resume else ''}", flush=True)
     try:
         agent = make_agent(
             algo, probe.observation_space, probe.action_space, device=args.device, seed=args.seed, **overrides
@@ -112,36 +123,49 @@ def main(argv: list[str] | None = None) -> int:
 
         if not is_atari(args.env_name):
             parser.error(f"d3qn trains on ALE games only, got {args.env_name!r}; use --algo dqn for it")
-        result = train_d3qn(
-            args.env_name,
-            total_steps,
-            run_dir,
-            seed=args.seed,
-            config=agent.config,
-            device=args.device,
-            eval_every=args.eval_every or 50_000,
-            eval_episodes=args.eval_episodes,
-            resume=args.resume,
-            progress=not args.no_progress,
-        )
+        if not 0.0 <= args.eval_epsilon <= 1.0:
+            parser.error(f"--eval_epsilon must be in [0, 1], got {args.eval_epsilon}")
+        try:
+            result = train_d3qn(
+                args.env_name,
+                total_steps,
+                run_dir,
+                seed=args.seed,
+                config=agent.config,
+                device=args.device,
+                eval_every=args.eval_every or 50_000,
+                eval_episodes=args.eval_episodes,
+                eval_epsilon=args.eval_epsilon,
+                checkpoint_every=args.checkpoint_every,
+                resume=args.resume,
+                progress=not args.no_progress,
+            )
+        except ConfigMismatchError as err:
+            parser.error(str(err))
     else:
-        result = train(
-            agent,
-            lambda train: make_env(args.env_name, train=train, **env_kwargs),
-            total_steps,
-            run_dir,
-            eval_every=args.eval_every or 5_000,
-            eval_episodes=args.eval_episodes,
-            seed=args.seed,
-            resume=args.resume,
-            progress=not args.no_progress,
-            extra_config={"env_name": args.env_name, "env_kwargs": env_kwargs},
-        )
+        try:
+            result = train(
+                agent,
+                lambda train: make_env(args.env_name, train=train, **env_kwargs),
+                total_steps,
+                run_dir,
+                eval_every=args.eval_every or 5_000,
+                eval_episodes=args.eval_episodes,
+                seed=args.seed,
+                resume=args.resume,
+                checkpoint_every=args.checkpoint_every,
+                progress=not args.no_progress,
+                extra_config={"env_name": args.env_name, "env_kwargs": env_kwargs},
+            )
+        except ConfigMismatchError as err:
+            parser.error(str(err))
     ev = result.get("last_eval") or {}
     print(
         f"{algo} on {args.env_name}: {result['step']} steps, {result['episodes']} episodes, "
         f"eval return {ev.get('eval_return_mean', float('nan')):.2f} -> {run_dir}"
     )
+    if result.get("stopped"):  # stopped by SIGTERM / SIGINT after its last checkpoint
+        return 128 + int(result.get("signum") or 15)
     return 0
 
 

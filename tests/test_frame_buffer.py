@@ -10,6 +10,7 @@ from seeklib.buffers.frame_buffer import (
     PrioritizedFrameReplayBuffer,
     frame_buffer_bytes,
 )
+from seeklib.buffers.sum_tree import importance_weights
 
 H = W = 6  # tiny frames keep the test fast; the logic does not depend on the size
 
@@ -131,7 +132,8 @@ def test_per_importance_weights_hand_computed():
     """Three transitions with p^alpha = 1, 2, 5 (total 8, N = 3), beta = 0.5.
 
     P = 1/8, 2/8, 5/8;  w = (N P)^-beta = (3/8)^-0.5, (6/8)^-0.5, (15/8)^-0.5 = 1.63299, 1.15470, 0.73030;
-    divided by the largest (1.63299): 1.0, 0.70711, 0.44721.
+    divided by the largest over the buffer (1.63299): 1.0, 0.70711, 0.44721. A batch that holds only the two
+    larger ones keeps 0.70711, 0.44721 (Schaul's max over the buffer), not 1.0, 0.63246 (a max over the batch).
     """
     buf = PrioritizedFrameReplayBuffer(capacity=200, n_step=1, alpha=1.0, eps=0.0, frame_shape=(H, W))
     for obs, a, r, nxt, _, _ in synthetic_streams(1, 3, seed=0):
@@ -139,8 +141,10 @@ def test_per_importance_weights_hand_computed():
     slots = np.flatnonzero(buf.valid)
     assert len(slots) == 3
     buf.update_priorities(slots, np.array([1.0, 2.0, 5.0]))
-    w = buf.importance_weights(buf.tree.leaves[slots], beta=0.5)
+    w = importance_weights(buf.tree.leaves[slots], buf.tree.leaves, beta=0.5)
     np.testing.assert_allclose(w, [1.0, 0.7071068, 0.4472136], rtol=1e-6)
+    w_two = importance_weights(buf.tree.leaves[slots[1:]], buf.tree.leaves, beta=0.5)
+    np.testing.assert_allclose(w_two, [0.7071068, 0.4472136], rtol=1e-6)
     # sampling frequencies follow P(i) = p_i / sum p
     counts = np.zeros(3)
     for _ in range(400):

@@ -55,6 +55,7 @@ class CheckpointMixin:
     def checkpoint(self) -> dict[str, Any]:
         return {
             "algo": self.algo,
+            "seed": int(getattr(self, "seed", 0)),
             "config": dataclasses.asdict(self.config),
             "obs_space": space_to_dict(self.obs_space),
             "action_space": space_to_dict(self.action_space),
@@ -74,7 +75,11 @@ class CheckpointMixin:
                 f"checkpoint config does not fit this seeklib's {config_cls.__name__}: {err}"
             ) from err
         agent = cls(
-            space_from_dict(payload["obs_space"]), space_from_dict(payload["action_space"]), config, device=device
+            space_from_dict(payload["obs_space"]),
+            space_from_dict(payload["action_space"]),
+            config,
+            device=device,
+            seed=int(payload.get("seed", 0)),  # checkpoints before the seed was kept rebuild with seed 0
         )
         agent.load_state_dict(payload["state"])
         return agent

@@ -37,7 +37,7 @@ import torch
 import torch.nn.functional as F
 from tqdm.auto import tqdm
 
-from seeklib.agents.base import CheckpointMixin
+from seeklib.agents.base import CheckpointMixin, rng_state, set_rng_state
 from seeklib.buffers.frame_buffer import FrameReplayBuffer, PrioritizedFrameReplayBuffer
 from seeklib.device import autocast_context, resolve_device
 from seeklib.nets.atari import DuelingQNetwork
@@ -76,8 +76,8 @@ class D3QNConfig:
     batch_size: int = 32  # transitions per update (seed 004: 32)
     buffer_size: int = 100_000  # replay capacity in frames (~transitions); 1M takes 7.1 GB
     learning_starts: int = 20_000  # agent steps of pure exploration before the first update
-    train_freq: int = 4  # agent steps per gradient update (replay ratio 1/train_freq)
-    target_period: int = 1_000  # gradient updates between hard copies online -> target (4,000 agent steps)
+    train_freq: int = 8  # agent steps per gradient update (replay ratio 1/train_freq; lesson 05 says why 8)
+    target_period: int = 500  # gradient updates between hard copies online -> target (4,000 agent steps)
     n_step: int = 3  # n of the n-step return (1 = the seed's one-step target)
     double: bool = True  # Double DQN target (online net selects, target net evaluates)
     dueling: bool = True  # dueling head Q = V + A - mean A; False = the Nature-DQN head
@@ -93,7 +93,7 @@ class D3QNConfig:
     eps_decay_steps: int = 100_000  # agent steps of the linear decrease (both schedules)
     hidden: int = 512  # width of each dueling stream's hidden layer
     precision: str = "auto"  # "auto" | "bf16" (autocast + channels-last) | "fp32"; auto = bf16 where native
-    num_envs: int = 4  # games stepped together by train_d3qn (one batched forward pass to act)
+    num_envs: int = 8  # games stepped together by train_d3qn (one batched forward pass to act)
 
     def __post_init__(self):
         if self.eps_schedule not in EPS_SCHEDULES:
@@ -320,13 +320,20 @@ class D3QNAgent(CheckpointMixin):
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict:
-        """Nets, optimiser and counters (not the replay buffer: 100k frames are 0.7 GB; a resume refills it)."""
+        """Nets, optimiser, counters and the exploration RNG; the replay buffer is saved beside it.
+
+        ``replay_state()`` is kept out of this dict on purpose: 100k frames are 0.7 GB, and a policy loaded with
+        ``seeklib.load_agent`` needs none of them. ``train_d3qn`` writes it to its own file next to the checkpoint.
+        """
         return {
             "q": self.q.state_dict(),
             "q_target": self.q_target.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "env_steps": self.env_steps,
             "updates": self.updates,
+            "seed": self.seed,
+            "rng": rng_state(self.rng),
+            "torch_rng": torch.get_rng_state(),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -334,20 +341,33 @@ class D3QNAgent(CheckpointMixin):
         self.q_target.load_state_dict(state["q_target"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.env_steps, self.updates = int(state["env_steps"]), int(state["updates"])
+        self.seed = int(state.get("seed", self.seed))  # older checkpoints did not keep it
+        if "rng" in state:
+            set_rng_state(self.rng, state["rng"])
+        if "torch_rng" in state:
+            torch.set_rng_state(state["torch_rng"])
 
 
 # ---------------------------------------------------------------------- the vectorised training loop
 def evaluate_atari(
-    agent: D3QNAgent, env_id: str, episodes: int = 10, seed: int = 1_000_000, max_steps: int = 27_000
+    agent: D3QNAgent,
+    env_id: str,
+    episodes: int = 10,
+    seed: int = 1_000_000,
+    max_steps: int = 27_000,
+    epsilon: float = 0.0,
 ) -> dict[str, float]:
-    """Real game score of ``agent`` (greedy) over ``episodes`` full games, all played at once.
+    """Real game score of ``agent`` over ``episodes`` full games, all played at once.
 
     Each game runs in its own copy of the evaluation variant (no reward clipping, no life-loss episodes, FIRE
     after a lost life); reset seeds ``seed .. seed + episodes - 1``; at most ``max_steps`` agent steps each
-    (27,000 = the 108,000-frame cap).
+    (27,000 = the 108,000-frame cap). ``epsilon``: the chance of a random action per step (0 = greedy, the
+    seed's "no exploration"; 0.001 as in Dopamine keeps a deterministic policy from looping forever). The
+    random actions come from a generator of their own, so evaluating never changes the training RNG.
     """
     from seeklib.envs.atari import fire_action_index, make_atari_vector
 
+    rng = np.random.default_rng(seed)
     venv = make_atari_vector(env_id, episodes, train=False, autoreset_mode="SameStep")
     try:
         fire = fire_action_index(venv)
@@ -359,6 +379,9 @@ def evaluate_atari(
         force_fire = np.zeros(episodes, bool)
         for _ in range(max_steps):
             actions = agent.act_batch(obs, explore=False)
+            if epsilon > 0:
+                random = rng.random(episodes) < epsilon
+                actions = np.where(random, rng.integers(0, agent.n_actions, size=episodes), actions)
             if fire is not None:
                 actions = np.where(force_fire, fire, actions)
             obs, r, te, tr, info = venv.step(actions.astype(np.int32))
@@ -378,6 +401,30 @@ def evaluate_atari(
     }
 
 
+REPLAY_PREFIX = "replay-"  # replay-<step>.pt beside checkpoint.pt; the checkpoint names the one that fits it
+
+
+def save_training_state(run_dir: Path, agent: D3QNAgent, train_state: dict) -> None:
+    """Checkpoint a D3QN run so it continues exactly: replay first, then the checkpoint that names it.
+
+    Both files are written to a temporary name and renamed. The replay file carries the step in its name, so
+    a kill between the two writes leaves the previous checkpoint pointing at the previous replay file, which
+    is deleted only after the new checkpoint is in place.
+    """
+    from seeklib.checkpoint import save_checkpoint
+
+    replay_name = None
+    if agent.replay is not None:
+        replay_name = f"{REPLAY_PREFIX}{int(train_state['step']):010d}.pt"
+        save_checkpoint(run_dir / replay_name, agent.replay.state_dict())
+    payload = agent.checkpoint()
+    payload["train"] = {**train_state, "replay_file": replay_name}
+    save_checkpoint(run_dir / "checkpoint.pt", payload)
+    for old in run_dir.glob(f"{REPLAY_PREFIX}*.pt"):
+        if old.name != replay_name:
+            old.unlink(missing_ok=True)
+
+
 def train_d3qn(
     env_id: str,
     total_steps: int,
@@ -389,11 +436,13 @@ def train_d3qn(
     eval_every: int = 50_000,
     eval_episodes: int = 10,
     eval_max_steps: int = 27_000,
+    eval_epsilon: float = 0.001,
     checkpoint_every: int | None = None,
     resume: bool = False,
     log_every: int = 1_000,
     progress: bool = True,
     agent: D3QNAgent | None = None,
+    _stop_at: int | None = None,
     **overrides,
 ) -> dict[str, Any]:
     """Train D3QN on an ALE game with ``config.num_envs`` games stepped together; what the CLI runs.
@@ -401,24 +450,31 @@ def train_d3qn(
     Args:
         env_id: any ALE id (``PongNoFrameskip-v4``, ``BreakoutNoFrameskip-v4``, ...).
         total_steps: agent steps in all, summed over the games (x4 for emulator frames).
-        run_dir: gets ``config.json``, ``progress.csv``, ``eval.csv`` and ``checkpoint.pt``; ``None``: nothing.
+        run_dir: gets ``config.json``, ``provenance.json``, ``progress.csv``, ``eval.csv``, ``checkpoint.pt``
+            and ``replay-<step>.pt``; ``None``: nothing.
         seed: seeds torch/numpy, the networks and the games' resets.
         config: ``D3QNConfig``; ``overrides`` (field=value) replace its fields, unknown names fail clearly.
         eval_every: agent steps between evaluations of ``eval_episodes`` full games (0: only at the end).
         eval_max_steps: cap on the agent steps of one evaluation game (27,000 = 108,000 frames).
-        checkpoint_every: agent steps between checkpoints (default ``eval_every``); also after each evaluation.
-        resume: continue from ``run_dir/checkpoint.pt`` (nets, optimiser, counters; the buffer is refilled).
+        eval_epsilon: random-action rate while evaluating (``evaluate_atari``); 0.001 by default.
+        checkpoint_every: agent steps between checkpoints (default 25,000); also after each evaluation and
+            when the process gets SIGTERM or SIGINT (it then stops, the result says ``"stopped": True``).
+        resume: continue from ``run_dir/checkpoint.pt``: nets, optimiser, replay buffer with its priorities,
+            RNG states, counters and schedules. The games themselves restart (ALE's vector env cannot save its
+            emulators): the games in progress at the checkpoint are dropped, not logged, and the replay cuts
+            them as truncated. Refuses a run whose ``config.json`` differs from this call's settings.
         log_every: agent steps between rows of averaged losses.
         agent: continue training this agent instead of building one.
 
     Returns:
-        ``{"agent", "run_dir", "step", "episodes", "wall_time_s", "steps_per_s", "last_eval", "returns"}``
-        where ``returns`` holds ``(step, real game score)`` of each finished training game.
+        ``{"agent", "run_dir", "step", "episodes", "wall_time_s", "steps_per_s", "last_eval", "returns",
+        "stopped"}`` where ``returns`` holds ``(step, real game score)`` of each game finished in this call.
     """
     from seeklib.agents.base import config_from_overrides
-    from seeklib.checkpoint import load_checkpoint, save_checkpoint
+    from seeklib.checkpoint import load_checkpoint
     from seeklib.envs.atari import fire_action_index, make_atari_vector
     from seeklib.logger import RunLogger
+    from seeklib.runs import GracefulStop, provenance
 
     if total_steps < 1:
         raise ValueError(f"total_steps must be >= 1, got {total_steps}")
@@ -437,14 +493,9 @@ def train_d3qn(
     if agent.replay is None or agent.replay.n_envs != n:  # a given agent keeps its replay
         agent.make_replay(n)
     run_dir = Path(run_dir) if run_dir is not None else None
-    step, episodes = 0, 0
+    step, episodes, wall_before, resumes = 0, 0, 0.0, 0
     logger = None
     if run_dir is not None:
-        ckpt = run_dir / "checkpoint.pt"
-        if resume and ckpt.exists():
-            payload = load_checkpoint(ckpt)
-            agent.load_state_dict(payload["state"])
-            step, episodes = int(payload["train"]["step"]), int(payload["train"]["episodes"])
         run_config = {
             "algo": "d3qn",
             "env_id": env_id,
@@ -452,33 +503,47 @@ def train_d3qn(
             "seed": seed,
             "eval_every": eval_every,
             "eval_episodes": eval_episodes,
+            "eval_epsilon": eval_epsilon,
             "loop": "train_d3qn",
             "agent": json.loads(json.dumps(dataclasses.asdict(config))),
         }
-        logger = RunLogger(run_dir, run_config, resume=resume)
-        if resume:
+        ckpt = run_dir / "checkpoint.pt"
+        logger = RunLogger(run_dir, run_config, resume=resume and ckpt.exists())  # refuses a changed config
+        if resume and ckpt.exists():
+            payload = load_checkpoint(ckpt)
+            agent.load_state_dict(payload["state"])
+            train_state = payload["train"]
+            step, episodes = int(train_state["step"]), int(train_state["episodes"])
+            wall_before, resumes = float(train_state.get("wall_time_s", 0.0)), int(train_state.get("resumes", 0)) + 1
+            if train_state.get("replay_file"):
+                agent.replay.load_state_dict(load_checkpoint(run_dir / train_state["replay_file"]))
             logger.truncate_after(step)
-
-    def checkpoint() -> None:
-        if run_dir is not None:
-            payload = agent.checkpoint()
-            payload["train"] = {"step": step, "episodes": episodes, "seed": seed, "env_id": env_id}
-            save_checkpoint(run_dir / "checkpoint.pt", payload)
+        elif resume:
+            print(f"--resume: no checkpoint in {run_dir}; starting a fresh run there")
+        (run_dir / "provenance.json").write_text(json.dumps({**provenance(), "resumes": resumes}, indent=2))
 
     fire = fire_action_index(venv)
-    obs, info = venv.reset(seed=seed + 104_729 * episodes)
+    # A resumed run cannot restore the emulators: it starts new games, seeded apart from the first ones.
+    obs, info = venv.reset(seed=seed + 104_729 * resumes)
     lives = info["lives"].copy()
     force_fire = np.zeros(n, bool)
     ep_ret, ep_len = np.zeros(n), np.zeros(n, np.int64)
     returns: list[tuple[int, float]] = []
     loss_sums: dict[str, float] = {}
-    loss_count, credit = 0, 0.0
+    loss_count = 0
     last_eval: dict[str, float] = {}
     next_eval = (step // eval_every + 1) * eval_every if eval_every else math.inf
-    checkpoint_every = checkpoint_every or eval_every or 10_000
-    next_ckpt = step + checkpoint_every
+    checkpoint_every = checkpoint_every or 25_000
+    next_ckpt = (step // checkpoint_every + 1) * checkpoint_every
     next_log = (step // log_every + 1) * log_every
     start, start_step = time.time(), step
+
+    def checkpoint() -> None:
+        if run_dir is not None:
+            state = {"step": step, "episodes": episodes, "seed": seed, "env_id": env_id, "resumes": resumes}
+            state["wall_time_s"] = wall_before + time.time() - start
+            save_training_state(run_dir, agent, state)
+
     bar = tqdm(
         total=total_steps,
         initial=step,
@@ -487,70 +552,77 @@ def train_d3qn(
         dynamic_ncols=True,
         mininterval=2.0,
     )
+    stop = GracefulStop()
     try:
-        while step < total_steps:
-            actions = agent.act_batch(obs, explore=True)
-            if fire is not None:  # after a lost life, serve the ball (what FireResetEnv does after reset)
-                actions = np.where(force_fire, fire, actions)
-            next_obs, raw, te, tr, info = venv.step(actions.astype(np.int32))
-            new_lives = info["lives"]
-            life_lost = new_lives < lives
-            game_over = tr | (te & ~life_lost)  # the C++ env reset these games already (SameStep)
-            real_next = next_obs
-            if game_over.any():
-                real_next = next_obs.copy()
-                real_next[game_over] = np.asarray(info["final_obs"])[game_over]
-            # Learning sees clipped rewards and life loss as terminal; a real game over is terminal too.
-            agent.observe_batch(obs, actions, np.sign(raw).astype(np.float32), real_next, te, tr & ~te)
-            ep_ret += raw
-            ep_len += 1
-            step += n
-            for i in np.flatnonzero(game_over):
-                episodes += 1
-                returns.append((step, float(ep_ret[i])))
-                if logger:
-                    logger.log_progress(step, episode_return=float(ep_ret[i]), episode_length=int(ep_len[i]))
-                ep_ret[i], ep_len[i] = 0.0, 0
-            force_fire = life_lost & ~game_over
-            lives = new_lives.copy()
-            obs = next_obs
-            if agent.ready():
-                credit += n / config.train_freq
-                while credit >= 1.0:
-                    credit -= 1.0
-                    for k, v in agent.learn().items():
-                        loss_sums[k] = loss_sums.get(k, 0.0) + v
-                    loss_count += 1
-            bar.update(n)
-            if step >= next_log or step >= total_steps:
-                next_log += log_every
-                if loss_count and logger:
-                    logger.log_progress(step, **{k: v / loss_count for k, v in loss_sums.items()})
-                if returns:
-                    recent = [r for _, r in returns[-10:]]
-                    bar.set_postfix(
-                        ret10=f"{np.mean(recent):.1f}",
-                        eps=f"{agent.epsilon:.2f}",
-                        **({"eval": f"{last_eval['eval_return_mean']:.1f}"} if last_eval else {}),
-                    )
-                loss_sums, loss_count = {}, 0
-            if step >= next_eval or step >= total_steps:
-                next_eval += eval_every if eval_every else 0
-                if eval_episodes:
-                    last_eval = evaluate_atari(agent, env_id, eval_episodes, max_steps=eval_max_steps)
+        with stop:
+            while step < total_steps:
+                actions = agent.act_batch(obs, explore=True)
+                if fire is not None:  # after a lost life, serve the ball (what FireResetEnv does after reset)
+                    actions = np.where(force_fire, fire, actions)
+                next_obs, raw, te, tr, info = venv.step(actions.astype(np.int32))
+                new_lives = info["lives"]
+                life_lost = new_lives < lives
+                game_over = tr | (te & ~life_lost)  # the C++ env reset these games already (SameStep)
+                real_next = next_obs
+                if game_over.any():
+                    real_next = next_obs.copy()
+                    real_next[game_over] = np.asarray(info["final_obs"])[game_over]
+                # Learning sees clipped rewards and life loss as terminal; a real game over is terminal too.
+                agent.observe_batch(obs, actions, np.sign(raw).astype(np.float32), real_next, te, tr & ~te)
+                ep_ret += raw
+                ep_len += 1
+                step += n
+                for i in np.flatnonzero(game_over):
+                    episodes += 1
+                    returns.append((step, float(ep_ret[i])))
                     if logger:
-                        logger.log_eval(step, **last_eval)
-                checkpoint()
-                next_ckpt = step + checkpoint_every
-            elif step >= next_ckpt:
-                checkpoint()
-                next_ckpt = step + checkpoint_every
+                        logger.log_progress(step, episode_return=float(ep_ret[i]), episode_length=int(ep_len[i]))
+                    ep_ret[i], ep_len[i] = 0.0, 0
+                force_fire = life_lost & ~game_over
+                lives = new_lives.copy()
+                obs = next_obs
+                if agent.ready():
+                    # one update per train_freq agent steps: n steps were just taken (n, train_freq integers)
+                    for _ in range((step // config.train_freq) - ((step - n) // config.train_freq)):
+                        for k, v in agent.learn().items():
+                            loss_sums[k] = loss_sums.get(k, 0.0) + v
+                        loss_count += 1
+                bar.update(n)
+                if step >= next_log or step >= total_steps:
+                    next_log += log_every
+                    if loss_count and logger:
+                        logger.log_progress(step, **{k: v / loss_count for k, v in loss_sums.items()})
+                    if returns:
+                        recent = [r for _, r in returns[-10:]]
+                        bar.set_postfix(
+                            ret10=f"{np.mean(recent):.1f}",
+                            eps=f"{agent.epsilon:.2f}",
+                            **({"eval": f"{last_eval['eval_return_mean']:.1f}"} if last_eval else {}),
+                        )
+                    loss_sums, loss_count = {}, 0
+                if step >= next_eval or step >= total_steps:
+                    next_eval += eval_every if eval_every else 0
+                    if eval_episodes:
+                        last_eval = evaluate_atari(
+                            agent, env_id, eval_episodes, max_steps=eval_max_steps, epsilon=eval_epsilon
+                        )
+                        if logger:
+                            logger.log_eval(step, **last_eval)
+                    checkpoint()
+                    next_ckpt = (step // checkpoint_every + 1) * checkpoint_every
+                elif step >= next_ckpt or stop.requested:
+                    checkpoint()
+                    next_ckpt = (step // checkpoint_every + 1) * checkpoint_every
+                if stop.requested or (_stop_at is not None and step >= _stop_at):
+                    break
     finally:
         bar.close()
         venv.close()
         if logger:
             logger.close()
     wall = time.time() - start
+    if stop.requested:
+        print(f"stopped by signal {stop.signum} at step {step:,}; checkpoint written, continue with --resume")
     return {
         "agent": agent,
         "run_dir": str(run_dir) if run_dir else None,
@@ -560,6 +632,8 @@ def train_d3qn(
         "steps_per_s": (step - start_step) / max(wall, 1e-9),
         "last_eval": last_eval,
         "returns": returns,
+        "stopped": stop.requested,
+        "signum": stop.signum,
     }
 
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from seeklib.buffers.sum_tree import SumTree
+from seeklib.buffers.sum_tree import SumTree, importance_weights
 from seeklib.buffers.uniform import Batch
 
 STACK = 4
@@ -204,6 +204,66 @@ class FrameReplayBuffer:
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.frames, self.actions, self.rewards, self.term, self.trunc, self.valid))
 
+    # ------------------------------------------------------------------ checkpoints
+    def _shape(self) -> dict:
+        return {
+            "capacity": self.capacity,
+            "n_envs": self.n_envs,
+            "n_step": self.n_step,
+            "gamma": self.gamma,
+            "frame_shape": list(self.frame_shape),
+            "prioritized": self.prioritized,
+        }
+
+    def state_dict(self) -> dict:
+        """Everything needed to continue bit-for-bit: frames, per-slot fields, priorities, cursors, RNG.
+
+        Arrays become tensors that share the numpy memory (``torch.save`` writes them; no copy is made),
+        so the dict loads with ``torch.load(weights_only=True)``. 100k slots are about 0.7 GB.
+        """
+        from seeklib.agents.base import rng_state
+
+        last = np.zeros((self.n_envs, STACK, *self.frame_shape), np.uint8)
+        has_last = np.zeros(self.n_envs, bool)
+        for s, arr in enumerate(self._last_next):
+            if arr is not None:
+                last[s], has_last[s] = arr, True
+        self._flush()
+        return {
+            "shape": self._shape(),
+            **{
+                k: torch.from_numpy(getattr(self, k))
+                for k in ("frames", "actions", "rewards", "term", "trunc", "valid", "pos")
+            },
+            "leaves": torch.from_numpy(self.tree.leaves.copy()),
+            "last_next": torch.from_numpy(last),
+            "has_last": torch.from_numpy(has_last),
+            "pending": [list(map(int, q)) for q in self._pending],
+            "num_valid": self.num_valid,
+            "transitions_added": self.transitions_added,
+            "last_slot": self.last_slot,
+            "rng": rng_state(self.rng),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore ``state_dict()``; the buffer must have been built with the same shape."""
+        from seeklib.agents.base import set_rng_state
+
+        if state["shape"] != self._shape():
+            diff = sorted(k for k in self._shape() if state["shape"].get(k) != self._shape()[k])
+            raise ValueError(f"replay state does not fit this buffer; differing: {', '.join(diff)}")
+        for k in ("frames", "actions", "rewards", "term", "trunc", "valid", "pos"):
+            getattr(self, k)[...] = state[k].numpy()
+        self.tree.load_leaves(state["leaves"].numpy())
+        last, has_last = state["last_next"].numpy(), state["has_last"].numpy()
+        self._last_next = [last[s].copy() if has_last[s] else None for s in range(self.n_envs)]
+        self._pending = [deque(q) for q in state["pending"]]
+        self._dirty = {}
+        self.num_valid = int(state["num_valid"])
+        self.transitions_added = int(state["transitions_added"])
+        self.last_slot = int(state["last_slot"])
+        set_rng_state(self.rng, state["rng"])
+
     # ------------------------------------------------------------------ sampling
     def _stack_slots(self, g: np.ndarray) -> np.ndarray:
         """Global slot indices ``(B, 4)`` of the stacks ending at global slots ``g (B,)``."""
@@ -266,9 +326,10 @@ class PrioritizedFrameReplayBuffer(FrameReplayBuffer):
     """Proportional prioritised replay (Schaul et al. 2016) over a ``FrameReplayBuffer``.
 
     P(i) = p_i^alpha / sum_k p_k^alpha with p_i = |delta_i| + eps; new transitions get the largest priority so
-    far. Importance weights w_i = (N P(i))^(-beta), divided by the largest w in the batch (as in Dopamine) so
-    they only ever scale the loss down; beta is annealed linearly from ``beta0`` to 1 over ``beta_steps``
-    calls to ``sample``. N is the number of sampleable transitions.
+    far. Importance weights w_i = (N P(i))^(-beta) / max_j w_j, the max over the buffer as in Schaul et al.
+    (``seeklib.buffers.sum_tree.importance_weights``, shared with ``PrioritizedReplayBuffer``), so they only
+    ever scale the loss down; beta is annealed linearly from ``beta0`` to 1 over ``beta_steps`` calls to
+    ``sample``. N is the number of sampleable transitions.
     """
 
     prioritized = True
@@ -303,19 +364,24 @@ class PrioritizedFrameReplayBuffer(FrameReplayBuffer):
         frac = min(1.0, self.samples_drawn / self.beta_steps)
         return self.beta0 + frac * (1.0 - self.beta0)
 
-    def importance_weights(self, priorities: np.ndarray, beta: float) -> np.ndarray:
-        """w_i = (N P(i))^(-beta) / max_batch w, from the sampled leaves ``priorities`` = p_i^alpha."""
-        prob = np.asarray(priorities, np.float64) / self.tree.total
-        w = (self.num_valid * prob) ** (-beta)
-        return w / w.max()
-
     def sample(self, batch_size: int, beta: float | None = None) -> FrameBatch:
         self._check_can_sample(batch_size)
         beta = self.beta if beta is None else float(beta)
         idx = self._draw(batch_size)
-        weights = self.importance_weights(self.tree.leaves[idx], beta)
+        weights = importance_weights(self.tree.leaves[idx], self.tree.leaves, beta)
         self.samples_drawn += 1
         return self._gather(idx, weights)
+
+    def _shape(self) -> dict:
+        return {**super()._shape(), "alpha": self.alpha, "per_eps": self.eps}
+
+    def state_dict(self) -> dict:
+        return {**super().state_dict(), "max_priority": self.max_priority, "samples_drawn": self.samples_drawn}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.max_priority = float(state["max_priority"])
+        self.samples_drawn = int(state["samples_drawn"])
 
     def update_priorities(self, indices, td_errors) -> None:
         """p_i = (|delta_i| + eps)^alpha for the sampled slots (numpy or torch ``(B,)``); stale slots skipped."""

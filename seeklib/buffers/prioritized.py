@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from seeklib.buffers.sum_tree import SumTree
+from seeklib.buffers.sum_tree import SumTree, importance_weights
 from seeklib.buffers.uniform import Batch, ReplayBuffer
 
 
@@ -76,10 +76,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         idx = self.tree.find(u)
         # A slot past the filled range can only be hit through round-off at the very end; resample it.
         idx = np.where(idx < self.size, idx, self.rng.integers(0, self.size, size=batch_size))
-        leaves = self.tree.leaves[: self.size]
-        p = self.tree.leaves[idx] / total  # P(i)
-        p_min = leaves[leaves > 0].min() / total
-        weights = (self.size * p) ** (-beta) / (self.size * p_min) ** (-beta)  # w_i / max_j w_j
+        weights = importance_weights(self.tree.leaves[idx], self.tree.leaves[: self.size], beta)
         self.samples_drawn += 1
         return self._gather(idx, weights)
 

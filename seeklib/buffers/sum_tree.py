@@ -10,6 +10,20 @@ from __future__ import annotations
 import numpy as np
 
 
+def importance_weights(sampled: np.ndarray, leaves: np.ndarray, beta: float) -> np.ndarray:
+    """Schaul et al. (2016): w_i = (N P(i))^(-beta) / max_j w_j, the max over the whole buffer.
+
+    ``sampled`` are the priorities p_i^alpha of the drawn slots ``(B,)``, ``leaves`` every slot's priority
+    (zeros are empty slots and do not count). The largest weight belongs to the smallest priority, so
+    w_i = (p_i / p_min)^(-beta), in (0, 1]; N and the total cancel. Both of seeklib's prioritized buffers
+    use this one rule.
+    """
+    positive = leaves[leaves > 0]
+    if positive.size == 0:
+        raise ValueError("no slot has a positive priority; nothing can be sampled")
+    return (np.asarray(sampled, np.float64) / positive.min()) ** (-float(beta))
+
+
 class SumTree:
     """Priorities of ``capacity`` slots in a complete binary tree (array layout, root at index 1).
 
@@ -69,3 +83,15 @@ class SumTree:
         leaf = node - self.leaf_offset
         # Round-off can push u past the last positive leaf; clamp into the stored range.
         return np.minimum(leaf, self.capacity - 1).reshape(np.shape(values))
+
+    def load_leaves(self, leaves: np.ndarray) -> None:
+        """Set every leaf at once (``(capacity,)``, e.g. from a checkpoint) and rebuild all sums."""
+        leaves = np.asarray(leaves, np.float64).reshape(-1)
+        if leaves.shape != (self.capacity,):
+            raise ValueError(f"expected {self.capacity} leaves, got {leaves.size}")
+        self.tree[:] = 0.0
+        self.tree[self.leaf_offset : self.leaf_offset + self.capacity] = leaves
+        for level in range(self.depth - 1, -1, -1):
+            lo = 1 << level
+            nodes = np.arange(lo, 2 * lo)
+            self.tree[nodes] = self.tree[2 * nodes] + self.tree[2 * nodes + 1]

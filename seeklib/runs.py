@@ -1,0 +1,130 @@
+"""Where runs live and what they record about themselves: the run root, provenance, resume checks, stops.
+
+* ``run_root()``: every run directory lives under one root, ``$SEEKLIB_RUN_ROOT`` (default ``runs/`` in the
+  current folder). Long runs belong outside the work tree, so a fresh clone or a new checkout keeps them.
+* ``provenance()``: the commit that trains a run (with ``-dirty`` when the tree has uncommitted changes),
+  the machine and the library versions; a run writes it to ``provenance.json`` at each start and resume.
+* ``config_differences(old, new)``: which keys of two run configs differ, so ``--resume`` can refuse a run
+  whose settings are not the ones asked for, naming the keys.
+* ``GracefulStop``: turns SIGTERM / SIGINT into a flag the training loop polls, so it can write a last
+  checkpoint before it exits (a SIGKILL cannot be caught; the periodic checkpoints cover that).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import signal
+import subprocess
+import threading
+from pathlib import Path
+from typing import Any
+
+# Keys a resume may change: extending a run to more steps is a legitimate continuation.
+RESUMABLE_KEYS = frozenset({"total_steps"})
+
+
+def run_root() -> Path:
+    """The folder all run directories live under: ``$SEEKLIB_RUN_ROOT`` or ``./runs``."""
+    return Path(os.environ.get("SEEKLIB_RUN_ROOT") or "runs")
+
+
+def git_commit(path: str | os.PathLike | None = None) -> str:
+    """``<sha>`` of the checkout holding ``path`` (default: this package), ``<sha>-dirty`` with local edits."""
+    where = Path(path) if path is not None else Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=where,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"{sha}-dirty" if dirty else sha
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def provenance() -> dict[str, Any]:
+    """Commit, machine and versions of the process that trains a run (JSON-serialisable)."""
+    import torch
+
+    return {
+        "git_commit": git_commit(),
+        "host": platform.node(),
+        "cpu": cpu_name(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+        "torch_threads": torch.get_num_threads(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+    }
+
+
+def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(d, dict):
+        return {prefix: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+
+
+def config_differences(old: dict, new: dict, ignore: frozenset[str] = RESUMABLE_KEYS) -> list[str]:
+    """``["agent.lr: 0.0001 in the run, 0.0003 asked", ...]`` for every key (dotted) where two configs differ."""
+    a, b = _flatten(json.loads(json.dumps(old, default=str))), _flatten(json.loads(json.dumps(new, default=str)))
+    out = []
+    for key in sorted(set(a) | set(b)):
+        if key in ignore or key.split(".")[0] in ignore:
+            continue
+        if a.get(key, "<missing>") != b.get(key, "<missing>"):
+            out.append(f"{key}: {a.get(key, '<missing>')!r} in the run, {b.get(key, '<missing>')!r} asked")
+    return out
+
+
+class ConfigMismatchError(ValueError):
+    """``--resume`` of a run whose ``config.json`` differs from the settings asked for."""
+
+
+class GracefulStop:
+    """``with GracefulStop() as stop: ... if stop.requested: checkpoint and leave``.
+
+    SIGTERM and SIGINT set ``requested`` (and ``signum``) instead of killing the process; the previous handlers
+    come back on exit. Outside the main thread (where Python cannot install handlers) it does nothing.
+    """
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self):
+        self.requested = False
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def _handler(self, signum, frame):  # noqa: ARG002
+        self.requested, self.signum = True, signum
+
+    def __enter__(self) -> GracefulStop:
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, old in self._old.items():
+            signal.signal(s, old)
+        self._old.clear()
