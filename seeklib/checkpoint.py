@@ -37,6 +37,39 @@ def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     return path
 
 
+REPLAY_PREFIX = "replay-"  # replay-<step>.pt beside checkpoint.pt; the checkpoint names the one that fits it
+
+
+def save_run_checkpoint(
+    run_dir: str | os.PathLike, payload: dict[str, Any], train_state: dict[str, Any], replay_state: dict | None
+) -> Path:
+    """Checkpoint a run so it continues exactly: the replay buffer first, then the checkpoint that names it.
+
+    ``payload`` is ``agent.checkpoint()``; ``train_state`` the loop's counters (it must hold ``step``) and is
+    stored as ``payload["train"]`` with ``replay_file`` added; ``replay_state`` the buffer's ``state_dict()``
+    (or ``None``). Both files are written to a temporary name and renamed. The replay file carries the step
+    in its name, so a kill between the two writes leaves the previous checkpoint pointing at the previous
+    replay file, which is deleted only once the new checkpoint is in place.
+    """
+    run_dir = Path(run_dir)
+    replay_name = None
+    if replay_state is not None:
+        replay_name = f"{REPLAY_PREFIX}{int(train_state['step']):010d}.pt"
+        save_checkpoint(run_dir / replay_name, replay_state)
+    payload = {**payload, "train": {**train_state, "replay_file": replay_name}}
+    path = save_checkpoint(run_dir / "checkpoint.pt", payload)
+    for old in run_dir.glob(f"{REPLAY_PREFIX}*.pt"):
+        if old.name != replay_name:
+            old.unlink(missing_ok=True)
+    return path
+
+
+def load_run_replay(run_dir: str | os.PathLike, payload: dict[str, Any]) -> dict | None:
+    """The replay state a checkpoint written by ``save_run_checkpoint`` names (``None`` if it names none)."""
+    name = payload.get("train", {}).get("replay_file")
+    return load_checkpoint(Path(run_dir) / name) if name else None
+
+
 def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict[str, Any]:
     """Read a checkpoint with ``torch.load(weights_only=True)``; one clear error if it is bad."""
     path = Path(path)

@@ -401,30 +401,6 @@ def evaluate_atari(
     }
 
 
-REPLAY_PREFIX = "replay-"  # replay-<step>.pt beside checkpoint.pt; the checkpoint names the one that fits it
-
-
-def save_training_state(run_dir: Path, agent: D3QNAgent, train_state: dict) -> None:
-    """Checkpoint a D3QN run so it continues exactly: replay first, then the checkpoint that names it.
-
-    Both files are written to a temporary name and renamed. The replay file carries the step in its name, so
-    a kill between the two writes leaves the previous checkpoint pointing at the previous replay file, which
-    is deleted only after the new checkpoint is in place.
-    """
-    from seeklib.checkpoint import save_checkpoint
-
-    replay_name = None
-    if agent.replay is not None:
-        replay_name = f"{REPLAY_PREFIX}{int(train_state['step']):010d}.pt"
-        save_checkpoint(run_dir / replay_name, agent.replay.state_dict())
-    payload = agent.checkpoint()
-    payload["train"] = {**train_state, "replay_file": replay_name}
-    save_checkpoint(run_dir / "checkpoint.pt", payload)
-    for old in run_dir.glob(f"{REPLAY_PREFIX}*.pt"):
-        if old.name != replay_name:
-            old.unlink(missing_ok=True)
-
-
 def train_d3qn(
     env_id: str,
     total_steps: int,
@@ -471,7 +447,7 @@ def train_d3qn(
         "stopped"}`` where ``returns`` holds ``(step, real game score)`` of each game finished in this call.
     """
     from seeklib.agents.base import config_from_overrides
-    from seeklib.checkpoint import load_checkpoint
+    from seeklib.checkpoint import load_checkpoint, load_run_replay, save_run_checkpoint
     from seeklib.envs.atari import fire_action_index, make_atari_vector
     from seeklib.logger import RunLogger
     from seeklib.runs import GracefulStop, provenance
@@ -515,8 +491,9 @@ def train_d3qn(
             train_state = payload["train"]
             step, episodes = int(train_state["step"]), int(train_state["episodes"])
             wall_before, resumes = float(train_state.get("wall_time_s", 0.0)), int(train_state.get("resumes", 0)) + 1
-            if train_state.get("replay_file"):
-                agent.replay.load_state_dict(load_checkpoint(run_dir / train_state["replay_file"]))
+            replay_state = load_run_replay(run_dir, payload)
+            if replay_state is not None:
+                agent.replay.load_state_dict(replay_state)
             logger.truncate_after(step)
         elif resume:
             print(f"--resume: no checkpoint in {run_dir}; starting a fresh run there")
@@ -542,7 +519,7 @@ def train_d3qn(
         if run_dir is not None:
             state = {"step": step, "episodes": episodes, "seed": seed, "env_id": env_id, "resumes": resumes}
             state["wall_time_s"] = wall_before + time.time() - start
-            save_training_state(run_dir, agent, state)
+            save_run_checkpoint(run_dir, agent.checkpoint(), state, agent.replay.state_dict())
 
     bar = tqdm(
         total=total_steps,
