@@ -152,6 +152,141 @@ LESSON_TITLES: dict[str, str] = {
     "06_td3_mujoco": "TD3 on MuJoCo",
 }
 
+# --------------------------------------------------------------------------------------------------
+# How section 3 names the values a reader wants: lesson -> {metric: (label, format)}. Formats are those of
+# REQUIRED_METRICS plus "per_seed_pct" / "per_seed_return" (a list per seed, or a dict of such lists, printed
+# as the mean with each seed's value) and "yes_no" (a dict of booleans). A value without a label here is still
+# in the report: the appendix lists every recorded value under its key in figures/NN_*.json.
+# --------------------------------------------------------------------------------------------------
+READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
+    "00_source_seeking_env": {
+        "eval_forests": ("held-out forests per evaluation", "int"),
+        "baseline_success_rate": ("scripted searcher: success", "pct"),
+        "baseline_collision_rate": ("scripted searcher: collision with a trunk or the ground", "pct"),
+        "baseline_timeout_rate": ("scripted searcher: out of time", "pct"),
+        "baseline_mean_time_to_find_s": ("scripted searcher: mean time to find her (s)", "num"),
+        "random_success_rate": ("random policy: success", "pct"),
+        "random_collision_rate": ("random policy: collision", "pct"),
+        "state_steps_per_s": ("environment speed, `state` observations (steps/s, one core)", "num"),
+        "image_steps_per_s": ("environment speed, `image` observations (steps/s, one core)", "num"),
+        "load_average": ("load average of the machine while the speed was measured", "num"),
+    },
+    "01_experience_replay": {
+        "lag1_autocorrelation": ("lag-1 autocorrelation of consecutive CartPole states", "num"),
+        "batch_lag1_consecutive": ("the same inside a minibatch of consecutive transitions", "num"),
+        "batch_lag1_replay": ("the same inside a minibatch drawn from a replay buffer", "num"),
+        "total_steps": ("training steps per run", "int"),
+        "online_final_eval_return": ("online DQN (no replay): final evaluation return", "return"),
+        "best_replay_final_eval_return": ("best replay buffer: final evaluation return", "return"),
+        "uniform_final_eval_return": ("uniform replay: final evaluation return", "return"),
+        "prioritized_final_eval_return": ("prioritized replay: final evaluation return", "return"),
+        "uniform_mean_eval_return": ("uniform replay: evaluation return averaged over training", "return"),
+        "prioritized_mean_eval_return": ("prioritized replay: evaluation return averaged over training", "return"),
+    },
+    "02_target_networks": {
+        "value_bound": ("largest true value of a CartPole state, 1 / (1 − γ)", "num"),
+        "total_steps": ("training steps per DQN run", "int"),
+    },
+    "03_ddpg_source_seeking": {
+        "eval_forests": ("held-out forests", "int"),
+        "total_steps": ("training steps per seed", "int"),
+        "success_rate": ("held-out success, mean over seeds", "pct"),
+        "final_return": ("final evaluation return (reward eq. 6)", "return"),
+        "final_episode_return_train": ("final training episode return", "return"),
+        "final_policy_loss": ("final policy loss (eq. 5)", "num"),
+        "final_critic_loss": ("final critic loss (eq. 4)", "num"),
+        "train_steps_per_s": ("training speed, `state` observations (steps/s)", "num"),
+        "image_update_ms": ("one update with the seed's image networks (ms)", "num"),
+        "image_env_step_ms": ("one environment step with `image` observations (ms)", "num"),
+    },
+    "04_reward_shaping": {
+        "eval_forests": ("held-out forests", "int"),
+        "baseline_success_rate": ("scripted searcher: held-out success", "pct"),
+        "total_steps": ("short training budget (steps)", "int"),
+        "best_steps": ("long training budget (steps)", "int"),
+        "best_algo": ("the better algorithm with every fix", "text"),
+        "success_rate_state_per_seed": ("its held-out success, `state` observations", "per_seed_pct"),
+        "image_setting": ("best image setting", "text"),
+        "success_rate_image_per_seed": ("its held-out success", "per_seed_pct"),
+        "success_rate_image_listing": ("DDPG with the seed's image observation and listing nets", "pct"),
+        "blind_success_rate": ("TD3 flying blind (`state` observations without range finders, seed 0)", "pct"),
+        "success_rate_fusion_per_seed": ("TD3 with the camera and the range finders", "per_seed_pct"),
+        "best_unfiltered_setting": ("best setting without a safety filter", "text"),
+        "best_unfiltered_success_rate": ("its held-out success", "pct"),
+        "success_rate_trained_filtered_per_seed": ("TD3 trained behind the safety filter", "per_seed_pct"),
+        "best_overall_setting": ("best of all settings", "text"),
+        "best_overall_success_rate_per_seed": ("its held-out success", "per_seed_pct"),
+        "baseline_filtered_success_rate": ("scripted searcher behind the same safety filter", "pct"),
+        "image_steps_per_s": ("training speed, camera observations (steps/s)", "num"),
+    },
+    "05_d3qn_atari": {
+        "pong_eval_return": ("Pong: evaluation score", "return"),
+        "breakout_eval_return": ("Breakout: evaluation score", "return"),
+        "frames": ("frames trained", "int"),
+        "budget_frames": ("frames budgeted", "int"),
+        "complete": ("run reached its budget", "yes_no"),
+        "update_ms": ("one update of the network (ms), by implementation", "num"),
+    },
+    "06_td3_mujoco": {
+        "seeds": ("seeds", "seeds"),
+        "steps": ("steps trained", "int"),
+        "budget_steps": ("steps budgeted", "int"),
+        "complete": ("run reached its budget", "yes_no"),
+        "hopper_eval_return": ("Hopper: evaluation return, mean over seeds", "return"),
+        "humanoid_eval_return": ("Humanoid: evaluation return, mean over seeds", "return"),
+        "ddpg_final_bias": ("DDPG: final bias of Q against Monte-Carlo returns on Hopper", "num"),
+        "td3_final_bias": ("TD3: the same", "num"),
+    },
+}
+
+# Values of one setting each, gathered into one table per lesson: {"caption", "row" (what a row is),
+# "columns": {metric: (column, format)}, "rows": {key in the metrics' dicts: row label}}.
+READER_TABLES: dict[str, list[dict[str, Any]]] = {
+    "01_experience_replay": [{
+        "caption": "DQN on CartPole-v1 with each replay buffer",
+        "row": "replay buffer",
+        "columns": {"final_eval_return": ("final evaluation return", "return"),
+                    "mean_eval_return": ("evaluation return averaged over training", "return")},
+        "rows": {"online": "none (online)", "replay_1000": "1,000 transitions", "replay_10000": "10,000 transitions",
+                 "replay_100000": "100,000 transitions"},
+    }],
+    "02_target_networks": [{
+        "caption": "Each kind of target",
+        "row": "target",
+        "columns": {"drift_final_mean_max_q": ("fitted Q on a fixed data set: final mean of max Q", "num"),
+                    "final_eval_return": ("DQN: final evaluation return", "return"),
+                    "mean_eval_return": ("DQN: evaluation return averaged over training", "return"),
+                    "final_mean_q": ("DQN: final mean Q", "num")},
+        "rows": {"no target": "no target network", "hard, every 30": "hard copy every 30 updates",
+                 "soft, tau=0.005": "soft update, τ = 0.005", "soft, tau=0.001": "soft update, τ = 0.001 (the seed)"},
+    }],
+    "04_reward_shaping": [{
+        "caption": "The seed's setting with its rewards eq. 16 and eq. 17",
+        "row": "reward",
+        "columns": {"seed_setting_success": ("held-out success", "per_seed_pct")},
+        "rows": {},
+    }, {
+        "caption": "Every fix applied, `state` observations",
+        "row": "agent and budget",
+        "columns": {"success_per_seed": ("held-out success", "per_seed_pct")},
+        "rows": {"ddpg_short": "DDPG, short budget", "ddpg_long": "DDPG, long budget", "td3_long": "TD3, long budget"},
+    }],
+    "03_ddpg_source_seeking": [{
+        "caption": "Ornstein–Uhlenbeck exploration noise",
+        "row": "form",
+        "columns": {"ou_episode_std": ("standard deviation over an episode", "num")},
+        "rows": {"standard": "standard (σ g √Δt)", "seed": "the seed's (σ g Δt)"},
+    }],
+}  # fmt: skip
+
+# Families of values that differ by one number in their key: {"prefix", "caption", "row", "column", "format"}.
+READER_FAMILIES: dict[str, list[dict[str, str]]] = {
+    "00_source_seeking_env": [{
+        "prefix": "baseline_success_rate_noise_", "caption": "The scripted searcher against noise on the heat signal",
+        "row": "noise (relative standard deviation)", "column": "success", "format": "pct",
+    }],
+}  # fmt: skip
+
 # Published anchors the comparison table sets beside this project's results (typed here, with their source,
 # because no notebook of this project produces them). For source seeking the anchor is the seed itself: its
 # DDPG did not converge (SEED_RESULTS["source_seeking"]).
@@ -403,6 +538,42 @@ class ReportContext:
             return f"> *No figures of `{stem}` yet.*"
         return "\n\n".join(shown)
 
+    def key_results(self, lesson: str) -> str:
+        """A lesson's results as a reader wants them: the values of ``READER_LABELS`` under their labels, then
+        the tables of ``READER_TABLES`` and ``READER_FAMILIES``. Every value comes from the lesson's results
+        file; the appendix (``results_table``) lists all of them under their keys."""
+        stem = lesson_of(lesson)
+        res = self.results(stem)
+        if res is None:
+            return f"> *`figures/{stem}.json`: not yet measured.*"
+        metrics = res.get("metrics") or {}
+        rows = []
+        for name, (label, kind) in READER_LABELS.get(stem, {}).items():
+            if name in REQUIRED_METRICS[stem] and "table" not in REQUIRED_METRICS[stem][name]:
+                text = self.metric(stem, name)
+            elif name in metrics:
+                text = reader_value(metrics[name], kind)
+            else:
+                continue
+            if text is not None:
+                rows.append(f"| {label} | {text} |")
+        out = ["| what was measured | value |\n| --- | --- |\n" + "\n".join(rows)] if rows else []
+        for spec in READER_TABLES.get(stem, []):
+            table = _setting_table(metrics, spec)
+            if table:
+                out.append(f"{spec['caption']}:\n\n{table}")
+        for spec in READER_FAMILIES.get(stem, []):
+            found = sorted(((k[len(spec["prefix"]) :], v) for k, v in metrics.items() if k.startswith(spec["prefix"])),
+                           key=lambda kv: float(kv[0]) if _is_float(kv[0]) else math.inf)  # fmt: skip
+            lines = [f"| {key} | {reader_value(v, spec['format']) or '—'} |" for key, v in found]
+            if lines:
+                head = f"| {spec['row']} | {spec['column']} |\n| --- | --- |\n"
+                out.append(f"{spec['caption']}:\n\n" + head + "\n".join(lines))
+        if not out:
+            return "> *No results to show yet.*"
+        out.append(f"*From `figures/{stem}.json` ({_provenance(res)}); every value it holds is in the appendix.*")
+        return "\n\n".join(out)
+
     def results_table(self, lesson: str) -> str:
         """All headline metrics of a lesson: the required ones first, then any others its file holds.
 
@@ -416,10 +587,12 @@ class ReportContext:
         rows = [f"| {name} | {self.metric(stem, name)} |" for name, kind in required.items() if "table" not in kind]
         nested = []
         for name, v in metrics.items():
-            if name in required:
+            if name in required or _local_path(v):
                 continue
             if is_table(v):
-                nested.append((name, table_markdown(v)))
+                table = table_markdown(v)
+                if table and not _empty_table(table):
+                    nested.append((name, table))
             elif _cell(name, v) != "—":
                 rows.append(f"| {name} | {_cell(name, v)} |")
         if not rows and not nested:
@@ -537,6 +710,73 @@ def _cell(column: str, v: Any, pct: bool = False) -> str:
     return "—" if text is None else text.replace("|", "\\|")
 
 
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def reader_value(v: Any, kind: str) -> str | None:
+    """A value for section 3: ``format_value`` plus the per-seed and yes/no formats of ``READER_LABELS``."""
+    if kind in ("per_seed_pct", "per_seed_return"):
+        base = "pct" if kind == "per_seed_pct" else "return"
+        if isinstance(v, dict) and v:
+            parts = {k: reader_value(x, kind) for k, x in v.items()}
+            return "; ".join(f"{_row_name(k)}: {x}" for k, x in parts.items() if x) or None
+        if isinstance(v, list) and v and all(is_number(x) for x in v):
+            mean = format_value(_mean_std(v)[0], base)
+            if len(v) == 1:
+                return f"{mean} (1 seed)"
+            each = ", ".join(format_value(x, base) or "—" for x in v)
+            return f"{mean}, mean of {len(v)} seeds ({each})"
+        return format_value(v, base)
+    if kind == "yes_no":
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, dict) and v and all(isinstance(x, bool) for x in v.values()):
+            return "; ".join(f"{k}: {'yes' if x else 'no'}" for k, x in v.items())
+        return None
+    return format_value(v, kind)
+
+
+def _row_name(key: str) -> str:
+    """A row key of a results dict for a reader: ``ddpg_short`` -> ``ddpg short``, ``eq16`` -> ``eq. 16``."""
+    key = re.sub(r"^eq(\d+)$", r"eq. \1", str(key))
+    return key.replace("_", " ")
+
+
+def _setting_table(metrics: dict, spec: dict) -> str | None:
+    """One table of ``READER_TABLES``: a row per setting, a column per metric (each a dict setting -> value)."""
+    columns = {name: col for name, col in spec["columns"].items() if isinstance(metrics.get(name), dict)}
+    if not columns:
+        return None
+    keys: list[str] = []
+    for name in columns:
+        keys += [k for k in metrics[name] if k not in keys]
+    lines = [
+        "| " + " | ".join([spec["row"], *(label for label, _ in columns.values())]) + " |",
+        "|" + " --- |" * (len(columns) + 1),
+    ]
+    for key in keys:
+        cells = [reader_value(metrics[name].get(key), kind) or "—" for name, (_, kind) in columns.items()]
+        lines.append("| " + " | ".join([spec["rows"].get(key, _row_name(key)), *cells]) + " |")
+    return "\n".join(lines)
+
+
+def _local_path(v: Any) -> bool:
+    """A path on the machine that ran the notebook (``build/runs/...``): it means nothing to a reader."""
+    return isinstance(v, str) and (v.startswith(("build/", "/", "runs/")) or "/build/" in v)
+
+
+def _empty_table(table: str) -> bool:
+    """True when no data cell of a Markdown table holds a value (every one is ``—``)."""
+    body = table.splitlines()[2:]
+    cells = [c.strip() for line in body for c in line.strip().strip("|").split("|")[1:]]
+    return bool(cells) and all(c in ("—", "") for c in cells)
+
+
 def is_table(v: Any) -> bool:
     """A list of row dicts, or a dict whose values are not all numbers (it prints as a table)."""
     if isinstance(v, list):
@@ -610,8 +850,8 @@ def render(
         autoescape=False,
     )
     ctx = ReportContext(source, image_base)
-    names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "provenance_table",
-                                          "comparison_table", "target", "anchor")}  # fmt: skip
+    names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "key_results",
+                                          "provenance_table", "comparison_table", "target", "anchor")}  # fmt: skip
     text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES, repo=repo_base)
     ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
     return ctx.render
@@ -622,12 +862,38 @@ def _slug(heading: str) -> str:
     return re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-")
 
 
+_TAG = re.compile(r"\\tag\s*\{([^{}]*)\}")
+# Operator names latex2mathml does not know (it would print "\arg" as a letter); written as \operatorname.
+_OPERATORS = re.compile(r"\\(arg|deg|dim|hom|ker|Pr|sgn)(?![a-zA-Z])")
+
+
+def tex_to_mathml(tex: str, display: bool) -> str:
+    """One equation as MathML (``latex2mathml``; browsers typeset MathML themselves, with no script and no
+    network). A display equation's ``\\tag{n}`` becomes its number on the right, as in the PDF of a paper."""
+    from latex2mathml.converter import convert
+
+    tags = _TAG.findall(tex)
+    tex = _OPERATORS.sub(r"\\operatorname{\1}", _TAG.sub("", tex)).strip()
+    try:
+        mathml = convert(tex, display="block" if display else "inline")
+    except Exception:  # noqa: BLE001 - an equation it cannot parse stays readable as its TeX
+        escaped = tex.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+        return f'<code class="tex">{escaped}</code>'
+    if not display:
+        return mathml
+    number = f'<span class="eqno">({", ".join(tags)})</span>' if tags else ""
+    return f'<div class="equation">{mathml}{number}</div>\n'
+
+
 def to_html(markdown: str, title: str = "seeklib report") -> str:
-    """A standalone HTML page of the report (tables, math as TeX, MathJax when online)."""
+    """A standalone HTML page of the report: tables, and every equation as MathML, so it reads offline (no
+    MathJax, no script from the web)."""
     import mistune
     from mistune.toc import add_toc_hook
 
     md = mistune.create_markdown(escape=False, plugins=["table", "math", "strikethrough", "footnotes"])
+    md.renderer.register("block_math", lambda renderer, text: tex_to_mathml(text, display=True))
+    md.renderer.register("inline_math", lambda renderer, text: tex_to_mathml(text, display=False))
     add_toc_hook(md, heading_id=lambda token, index: _slug(token["text"]))
     body = md(markdown)
     return f"""<!DOCTYPE html>
@@ -640,9 +906,9 @@ img {{ max-width: 100%; }} table {{ border-collapse: collapse; margin: 1rem 0; f
 th, td {{ border: 1px solid #ccc; padding: 0.3rem 0.6rem; }} th {{ background: #f3f3f3; }}
 code {{ background: #f5f5f5; padding: 0 0.2rem; }} blockquote {{ color: #666; border-left: 3px solid #ddd;
 margin-left: 0; padding-left: 1rem; }}
+math {{ font-size: 1.1em; }} .equation {{ display: flex; align-items: center; margin: 1rem 0; }}
+.equation math {{ flex: 1; }} .eqno {{ margin-left: 1rem; white-space: nowrap; }}
 </style>
-<script>window.MathJax = {{ tex: {{ inlineMath: [["\\\\(", "\\\\)"], ["$", "$"]] }} }};</script>
-<script async src="https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-chtml.js"></script>
 </head><body>
 {body}
 </body></html>
