@@ -1,20 +1,29 @@
-"""Run a grid of trainings (configurations x seeds) into run directories, cached and optionally in parallel.
+"""Run a grid of trainings (configurations x seeds) into run directories, cached, resumable, on any executor.
 
 A finished run leaves ``done.json`` holding its spec; asking for the same spec again reuses the run instead
-of training it twice, so a notebook re-executed with the same profile costs only its plots.
+of training it twice, so a notebook re-executed with the same profile costs only its plots. A run that was
+stopped part-way (a killed worker, a stopped notebook) left ``spec.json`` and its last ``checkpoint.pt``
+(replay buffer in ``buffer.pt``); asking for the same spec again resumes it from there, with no lost or
+doubled rows in ``progress.csv`` / ``eval.csv``.
+
+Where the runs execute is a setting, not code (``seeklib.executors``): this machine by default, a Ray cluster
+with ``SEEKLIB_BACKEND=ray``. The grid prints which at start.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import signal
+import time
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from tqdm.auto import tqdm
+
+from seeklib.executors import Executor, RunFailedError, RunResult, backend_setting, get_executor
 
 
 @dataclass
@@ -30,47 +39,125 @@ class RunSpec:
     eval_every: int = 5_000
     eval_episodes: int = 10
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    device: str = "auto"  # "auto" | "cpu" | "cuda"; on Ray only "cuda" asks the cluster for a GPU
+    kill_once_at_step: int | None = None  # tests only: the worker SIGKILLs itself once, at this step
 
     @property
     def run_name(self) -> str:
         return f"{self.name}__seed{self.seed}"
 
 
+# Fields added after runs were cached: left out of the key at their defaults, so old done.json files still match.
+_LATER_FIELDS = {"device": "auto", "kill_once_at_step": None}
+
+
 def _key(spec: RunSpec) -> str:
-    return json.dumps(asdict(spec), sort_keys=True, default=str)
+    d = asdict(spec)
+    for name, default in _LATER_FIELDS.items():
+        if d[name] == default:
+            del d[name]
+    return json.dumps(d, sort_keys=True, default=str)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)  # a rename: a reader (or a node of a shared store) sees the old file or the new one
 
 
 def run_one(spec: RunSpec, run_dir: str | Path) -> str:
-    """Train one spec into ``run_dir`` on one thread (so two runs share two cores without thrashing)."""
+    """Train one spec into ``run_dir`` on one thread (so two runs share two cores without thrashing).
+
+    Resumes from ``run_dir/checkpoint.pt`` when ``run_dir/spec.json`` says that checkpoint belongs to this very
+    spec; otherwise starts afresh (a stale checkpoint of another spec is removed first, so it is never resumed).
+    A finished run leaves ``done.json`` (its spec) and ``wall_time.json`` (seconds of the attempt that finished
+    it, and whether that attempt resumed).
+    """
     import torch
 
     import seeklib  # noqa: F401  (registers environments in a fresh worker process)
-    from seeklib.agents import make_agent
     from seeklib.envs import make_env
-    from seeklib.train import train
 
     torch.set_num_threads(1)
+    start = time.time()
     run_dir = Path(run_dir)
-    probe = make_env(spec.env_id, train=True, **spec.env_kwargs)
-    agent = make_agent(
-        spec.algo, probe.observation_space, probe.action_space, device="auto", seed=spec.seed, **spec.overrides
-    )
-    probe.close()
-    train(
-        agent,
-        lambda train: make_env(spec.env_id, train=train, **spec.env_kwargs),
-        spec.total_steps,
-        run_dir,
-        eval_every=spec.eval_every,
-        eval_episodes=spec.eval_episodes,
-        seed=spec.seed,
-        progress=False,
-        save_buffer=False,
-        log_every=min(1_000, max(50, spec.total_steps // 50)),
-        extra_config={"env_name": spec.env_id, "grid_name": spec.name},
-    )
-    (run_dir / "done.json").write_text(_key(spec))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    key, started = _key(spec), run_dir / "spec.json"
+    resume = started.exists() and started.read_text() == key and (run_dir / "checkpoint.pt").exists()
+    if not resume:
+        stale = [run_dir / n for n in ("done.json", "checkpoint.pt", "buffer.pt", "killed_once")]
+        for path in stale + list(run_dir.glob("replay-*.pt")):
+            path.unlink(missing_ok=True)
+        _write_atomic(started, key)
+    kill_at = spec.kill_once_at_step if not (run_dir / "killed_once").exists() else None
+
+    if spec.algo == "d3qn":  # the vectorised ALE loop of its own, as the CLI runs it
+        from seeklib.agents import agent_classes
+        from seeklib.agents.base import config_from_overrides
+        from seeklib.agents.d3qn import train_d3qn
+
+        result = train_d3qn(
+            spec.env_id,
+            spec.total_steps,
+            run_dir,
+            seed=spec.seed,
+            config=config_from_overrides(agent_classes("d3qn")[1], spec.overrides),
+            device=spec.device,
+            eval_every=spec.eval_every,
+            eval_episodes=spec.eval_episodes,
+            resume=resume,
+            progress=False,
+            _stop_at=kill_at,
+        )
+    else:
+        from seeklib.agents import make_agent
+        from seeklib.train import train
+
+        probe = make_env(spec.env_id, train=True, **spec.env_kwargs)
+        agent = make_agent(
+            spec.algo, probe.observation_space, probe.action_space, device=spec.device, seed=spec.seed, **spec.overrides
+        )
+        probe.close()
+        result = train(
+            agent,
+            lambda train: make_env(spec.env_id, train=train, **spec.env_kwargs),
+            spec.total_steps,
+            run_dir,
+            eval_every=spec.eval_every,
+            eval_episodes=spec.eval_episodes,
+            seed=spec.seed,
+            resume=resume,
+            progress=False,
+            save_buffer=True,  # a resumed run continues with its replay buffer, as an uninterrupted one would
+            log_every=min(1_000, max(50, spec.total_steps // 50)),
+            extra_config={"env_name": spec.env_id, "grid_name": spec.name},
+            _stop_at=kill_at,
+        )
+    if kill_at is not None:  # rows past the last checkpoint are on disk now: die as a killed worker would
+        (run_dir / "killed_once").write_text(str(kill_at))
+        os.kill(os.getpid(), signal.SIGKILL)
+    if int(result.get("step", spec.total_steps)) < spec.total_steps:  # stopped by a signal: resumable, not done
+        raise RuntimeError(
+            f"{spec.run_name} stopped at step {result['step']} of {spec.total_steps} (signal {result.get('signum')}); "
+            "its checkpoint is kept: run the grid again to resume it"
+        )
+    _write_atomic(run_dir / "wall_time.json", json.dumps({"wall_time_s": time.time() - start, "resumed": resume}))
+    _write_atomic(run_dir / "done.json", key)
     return str(run_dir)
+
+
+def _run_under(spec: RunSpec, root: str) -> str:
+    """``run_one`` into ``root/<run_name>``, leaving the traceback in ``error.txt`` there if it raises."""
+    import traceback
+
+    run_dir = Path(root) / spec.run_name
+    (run_dir / "error.txt").unlink(missing_ok=True)
+    try:
+        return run_one(spec, run_dir)
+    except Exception:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "error.txt").write_text(f"{spec!r}\n\n{traceback.format_exc()}")
+        raise
 
 
 def is_done(spec: RunSpec, run_dir: Path) -> bool:
@@ -78,33 +165,80 @@ def is_done(spec: RunSpec, run_dir: Path) -> bool:
     return marker.exists() and marker.read_text() == _key(spec)
 
 
-def run_grid(specs: list[RunSpec], root: str | Path, workers: int = 1, progress: bool = True) -> dict[str, list[Path]]:
-    """Train every spec not already finished under ``root``; returns ``{name: [run_dir per seed]}``.
+def run_specs(
+    specs: list[RunSpec],
+    root: str | Path,
+    executor: Executor | None = None,
+    progress: bool = True,
+    on_result=None,
+) -> list[RunResult]:
+    """Every spec's ``RunResult`` in order (``status`` ok / failed / cached); failures are returned, not raised.
 
-    ``workers`` > 1 trains that many runs at once in separate processes, each on one thread.
+    Specs already finished under ``root`` are ``cached`` and not started; the rest go to ``executor`` (default:
+    ``get_executor()``, the settings' backend), which prints its one line first. ``on_result(result)`` is called
+    as each run finishes (cached ones first).
     """
+    specs = _unique(specs)
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    todo = [s for s in specs if not is_done(s, root / s.run_name)]
-    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="runs", disable=not progress)
-    if workers <= 1 or len(todo) <= 1:
-        for s in todo:
-            bar.set_postfix_str(s.run_name)
-            run_one(s, root / s.run_name)
+    where = str(root.resolve())  # absolute: a Ray worker's current folder is not the driver's
+    results: dict[int, RunResult] = {}
+    todo: list[int] = []
+    for i, s in enumerate(specs):
+        if is_done(s, root / s.run_name):
+            results[i] = RunResult(s, "cached", value=str(root / s.run_name))
+            if on_result is not None:
+                on_result(results[i])
+        else:
+            todo.append(i)
+    if todo:
+        executor = executor or get_executor()
+        print(executor.describe(), flush=True)
+        bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="runs", disable=not progress)
+
+        def finished(result: RunResult) -> None:
+            bar.set_postfix_str(f"{result.item.run_name} {result.status}")
             bar.update(1)
-    else:
-        env = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-        os.environ.update(env)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(run_one, s, root / s.run_name): s for s in todo}
-            for fut in as_completed(futures):
-                fut.result()  # re-raise a worker's error here, with its traceback
-                bar.set_postfix_str(futures[fut].run_name)
-                bar.update(1)
-    bar.close()
-    out: dict[str, list[Path]] = {}
+            if result.status == "failed":
+                bar.write(f"run {result.item.run_name} failed: {result.error}")
+            if on_result is not None:
+                on_result(result)
+
+        done = executor.map(functools.partial(_run_under, root=where), [specs[i] for i in todo], finished)
+        bar.close()
+        results.update(zip(todo, done))
+    return [results[i] for i in range(len(specs))]
+
+
+def _unique(specs: list[RunSpec]) -> list[RunSpec]:
+    """Specs with repeats dropped; two different specs sharing a run directory are an error."""
+    seen: dict[str, RunSpec] = {}
     for s in specs:
-        out.setdefault(s.name, []).append(root / s.run_name)
+        if s.run_name in seen and _key(seen[s.run_name]) != _key(s):
+            raise ValueError(f"two different specs share the run directory {s.run_name!r}: {seen[s.run_name]} and {s}")
+        seen.setdefault(s.run_name, s)
+    return list(seen.values())
+
+
+def run_grid(
+    specs: list[RunSpec], root: str | Path, workers: int = 1, progress: bool = True, backend: str | None = None
+) -> dict[str, list[Path]]:
+    """Train every spec not already finished under ``root``; returns ``{name: [run_dir per seed]}``.
+
+    ``workers`` > 1 trains that many runs at once on this machine, in separate processes, each on one thread.
+    ``backend`` (default ``$SEEKLIB_BACKEND``, else ``local``) picks where: on ``ray`` the cluster's free CPUs
+    decide how many run at once and ``workers``, sized for one machine, is not used. A run that fails does not
+    stop the others; once all have finished, ``RunFailedError`` lists every failure with its spec and error.
+    """
+    name = backend_setting(backend)
+    executor = get_executor(name, workers=workers if name == "local" else None)
+    results = run_specs(specs, root, executor, progress=progress)
+    failures = [r for r in results if r.status == "failed"]
+    if failures:
+        raise RunFailedError(failures, total=len(results))
+    out: dict[str, list[Path]] = {}
+    for s in _unique(specs):
+        out.setdefault(s.name, []).append(Path(root) / s.run_name)
     return out
 
 
