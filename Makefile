@@ -8,6 +8,8 @@
 #   make report-only [PROFILE=P] rebuild the report from existing results without running any notebook
 #   make check                   provenance check of the lessons whose results are committed (CI)
 #   make check-full              provenance check of every lesson: lists everything still missing
+#   make book                    the smoke course, then its HTML book into build/book/smoke/ (PROFILE=P for another)
+#   make book-only [PROFILE=P]   the book from the executed notebooks already in build/notebooks/<P>/
 #   make test                    the test suite
 
 PYTHON ?= python
@@ -16,8 +18,10 @@ ONLY ?=
 TIMEOUT ?=
 
 COURSE_ARGS = --profile $(PROFILE) $(if $(ONLY),--only $(ONLY)) $(if $(TIMEOUT),--timeout $(TIMEOUT))
+# The book is built from the smoke run unless PROFILE is given on the command line.
+BOOK_PROFILE = $(if $(filter command line environment,$(origin PROFILE)),$(PROFILE),smoke)
 
-.PHONY: course smoke report report-only readme check check-full test
+.PHONY: course smoke report report-only readme check check-full test book book-only
 
 course:
 	$(PYTHON) -m seeklib.course $(COURSE_ARGS)
@@ -39,6 +43,12 @@ check:
 
 check-full:
 	$(PYTHON) -m seeklib.report check
+
+book:
+	$(PYTHON) -m seeklib.course book --run --profile $(BOOK_PROFILE)
+
+book-only:
+	$(PYTHON) -m seeklib.course book --profile $(BOOK_PROFILE)
 
 test:
 	$(PYTHON) -m pytest -q

@@ -12,6 +12,7 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -98,6 +99,42 @@ def _write_json(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
+class SavedFigure(type(Path())):
+    """The path of a saved figure. In a notebook it displays as nothing: the figure itself is already shown
+    (``savefig`` displays it), so a ``savefig(...)`` left as a cell's last expression never prints
+    ``PosixPath('...')`` where the plot belongs."""
+
+    def _ipython_display_(self) -> None:
+        return None
+
+
+def in_notebook_kernel() -> bool:
+    """True inside a Jupyter kernel (Jupyter, papermill, nbval, a hosted notebook service), False in a script,
+    a test or a terminal IPython."""
+    if "IPython" not in sys.modules:
+        return False
+    from IPython import get_ipython
+
+    return getattr(get_ipython(), "kernel", None) is not None
+
+
+def show_inline(fig, png: Path) -> bool:
+    """In a notebook kernel, display the saved ``png`` as the cell's output and close ``fig`` (so the inline
+    backend does not show it a second time and a later ``plt.show()`` adds nothing); elsewhere do nothing.
+
+    The file is displayed, not the live figure, so the figure appears whatever backend the kernel runs
+    (``Agg`` included) and the executed notebook holds exactly the image the report uses. Returns whether it
+    displayed."""
+    if not in_notebook_kernel():
+        return False
+    import matplotlib.pyplot as plt
+    from IPython.display import Image, display
+
+    display(Image(filename=str(png)))
+    plt.close(fig)
+    return True
+
+
 def savefig(
     fig,
     name: str,
@@ -111,7 +148,9 @@ def savefig(
 ) -> Path:
     """Save ``fig`` as ``<figures_dir>/<name>.png`` with its sidecar ``<name>.json``; returns the PNG path.
 
-    ``name`` is ``NN_what`` (e.g. ``01_replay_sizes``); ``metrics`` are the numbers the figure shows.
+    ``name`` is ``NN_what`` (e.g. ``01_replay_sizes``); ``metrics`` are the numbers the figure shows. In a
+    notebook kernel the saved PNG is also displayed inline (``show_inline``), so every executed copy of a
+    lesson, and the book built from them, holds its figures; plain scripts and tests only write the file.
     """
     out = figures_dir(profile)
     png = out / f"{name}.png"
@@ -119,7 +158,8 @@ def savefig(
     fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
     tmp.replace(png)
     _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
-    return png
+    show_inline(fig, png)
+    return SavedFigure(png)
 
 
 def write_results(notebook: str, *, profile: str, seeds=(), metrics: dict, started: float | None = None) -> Path:

@@ -9,10 +9,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-if not os.environ.get("DISPLAY") and not os.environ.get("MPLBACKEND"):
+from seeklib.figures import in_notebook_kernel
+
+if not os.environ.get("DISPLAY") and not os.environ.get("MPLBACKEND") and not in_notebook_kernel():
     import matplotlib
 
-    matplotlib.use("Agg")  # headless everywhere unless a display or a backend is chosen
+    # headless scripts and tests; a notebook kernel keeps its inline backend, so figures show in the notebook
+    matplotlib.use("Agg")
 
 
 def read_runs(run_dirs: Iterable[str | Path], file: str = "eval.csv") -> list[pd.DataFrame]:
