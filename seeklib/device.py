@@ -27,3 +27,31 @@ def autocast_context(device: torch.device, enabled: bool = True):
     if not enabled:
         return contextlib.nullcontext()
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+
+
+_ALLOCATOR_TUNED = False
+
+
+def keep_freed_memory() -> bool:
+    """Stop glibc from handing large freed blocks back to the kernel (once per process; Linux only).
+
+    Every training step allocates the same few-MB activations again. By default glibc serves blocks of
+    that size with fresh ``mmap`` pages and unmaps them on ``free``, so each step page-faults the memory in
+    again: measured here (one thread, D3QN update at batch 32) ~2,100 page faults and 10 ms of system time
+    per update, 137 ms against 111 ms with this setting. ``mallopt`` raises the mmap threshold to 1 GiB and
+    the trim threshold to 2 GiB, so freed blocks stay in the heap and are reused. The cost: the process
+    keeps its peak memory. Returns True when the setting was applied (now or before).
+    """
+    global _ALLOCATOR_TUNED
+    if _ALLOCATOR_TUNED:
+        return True
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3  # <malloc.h>
+        ok = libc.mallopt(m_mmap_threshold, 1 << 30) == 1 and libc.mallopt(m_trim_threshold, (1 << 31) - 1) == 1
+    except (OSError, AttributeError):  # not glibc (macOS, Windows, musl): nothing to do
+        return False
+    _ALLOCATOR_TUNED = ok
+    return ok

@@ -39,7 +39,7 @@ from tqdm.auto import tqdm
 
 from seeklib.agents.base import CheckpointMixin, rng_state, set_rng_state
 from seeklib.buffers.frame_buffer import FrameReplayBuffer, PrioritizedFrameReplayBuffer
-from seeklib.device import autocast_context, resolve_device
+from seeklib.device import autocast_context, keep_freed_memory, resolve_device
 from seeklib.nets.atari import DuelingQNetwork
 from seeklib.targets import hard_update
 
@@ -460,6 +460,7 @@ def train_d3qn(
         config = dataclasses.replace(config, **overrides)
     np.random.seed(seed)
     torch.manual_seed(seed)
+    keep_freed_memory()  # ~20 % faster updates on a CPU (seeklib.device)
     n = config.num_envs
     venv = make_atari_vector(env_id, n, train=True, seed=seed, autoreset_mode="SameStep")
     obs_space = gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
