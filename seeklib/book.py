@@ -77,6 +77,8 @@ html_theme_options = {{
     "use_fullscreen_button": False,
 }}
 html_copy_source = False
+html_static_path = ["_static"]
+html_css_files = ["seeklib.css"]
 html_show_sourcelink = False
 html_last_updated_fmt = ""
 """
@@ -103,6 +105,12 @@ chapter is the report.
 
 report
 ```
+"""
+
+# A display equation wider than the page scrolls sideways instead of being cut off at its left edge.
+BOOK_CSS = """\
+div.math, mjx-container[jax="CHTML"][display="true"] { overflow-x: auto; overflow-y: hidden; max-width: 100%; }
+mjx-container[jax="CHTML"][display="true"] { min-width: 0 !important; }
 """
 
 PROFILE_NOTES = {
@@ -157,7 +165,8 @@ def stale_lessons(profile: str, build_dir: Path = BUILD_DIR, notebooks_dir: Path
     missing, holding an error, or older than the lesson's notebook or any module of ``seeklib``."""
     notebooks_dir = Path(notebooks_dir or ROOT / "notebooks")
     executed_dir = Path(build_dir) / "notebooks" / profile
-    library = max((p.stat().st_mtime for p in (ROOT / "seeklib").rglob("*.py")), default=0.0)
+    modules = [p for p in (ROOT / "seeklib").rglob("*.py") if p.name != "book.py"]  # lessons never import the book
+    library = max((p.stat().st_mtime for p in modules), default=0.0)
     stale = []
     for stem in lessons(notebooks_dir):
         copy = executed_dir / f"{stem}.ipynb"
@@ -250,6 +259,8 @@ def build_book(
     readme = Path(report_readme or ROOT / "report" / "README.md")
     prepare_report(readme, readme.parent.parent / "figures", src)
     (src / "conf.py").write_text(CONF_TEMPLATE.format(profile=profile))
+    (src / "_static").mkdir()
+    (src / "_static" / "seeklib.css").write_text(BOOK_CSS)
     (src / "index.md").write_text(
         INDEX_TEMPLATE.format(profile_note=PROFILE_NOTES[profile], lessons="\n".join(present))
     )

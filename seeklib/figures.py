@@ -99,10 +99,22 @@ def _write_json(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
-class SavedFigure(type(Path())):
+class SavedFile(type(Path())):
+    """The path of a file a lesson saved. Left as a notebook cell's last expression it reads
+    ``saved build/figures/smoke/01_x.json`` instead of ``PosixPath('/home/.../01_x.json')``."""
+
+    def _repr_pretty_(self, printer, cycle: bool) -> None:
+        try:
+            shown = self.relative_to(Path(os.environ.get("SEEKLIB_ROOT", REPO_ROOT)))
+        except ValueError:
+            shown = Path(self)
+        printer.text(f"saved {shown}")
+
+
+class SavedFigure(SavedFile):
     """The path of a saved figure. In a notebook it displays as nothing: the figure itself is already shown
-    (``savefig`` displays it), so a ``savefig(...)`` left as a cell's last expression never prints
-    ``PosixPath('...')`` where the plot belongs."""
+    (``savefig`` displays it), so a ``savefig(...)`` left as a cell's last expression never prints a path
+    where the plot belongs."""
 
     def _ipython_display_(self) -> None:
         return None
@@ -166,7 +178,7 @@ def write_results(notebook: str, *, profile: str, seeds=(), metrics: dict, start
     """Write the notebook's headline metrics to ``<figures_dir>/<notebook>.json``."""
     path = figures_dir(profile) / f"{notebook}.json"
     _write_json(path, _sidecar(notebook, profile, seeds, metrics, started))
-    return path
+    return SavedFile(path)
 
 
 def save_gif(
@@ -194,7 +206,7 @@ def save_gif(
     imageio.mimsave(tmp, [np.asarray(f) for f in frames], duration=1.0 / fps, loop=0)
     tmp.replace(gif)
     _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
-    return gif
+    return SavedFile(gif)
 
 
 def save_policy(
@@ -223,4 +235,4 @@ def save_policy(
     shutil.copyfile(src, tmp)
     tmp.replace(dst)
     _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
-    return dst
+    return SavedFile(dst)

@@ -114,7 +114,8 @@ def test_report_html_reads_offline():
 
 
 def test_savefig_shows_the_figure_in_a_kernel_and_prints_no_path(tmp_path):
-    """Run in a real kernel, ``savefig`` left as a cell's last expression shows the figure, not PosixPath(...)."""
+    """Run in a real kernel, ``savefig`` left as a cell's last expression shows the figure, not PosixPath(...);
+    ``write_results`` there says what it saved."""
     nb = nbformat.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     nb.cells = [
@@ -125,6 +126,9 @@ def test_savefig_shows_the_figure_in_a_kernel_and_prints_no_path(tmp_path):
             "savefig(fig, '99_test', notebook='99_test', profile='smoke')"
         ),
         nbformat.v4.new_code_cell("plt.show()\nplt.get_fignums()"),
+        nbformat.v4.new_code_cell(
+            "from seeklib.figures import write_results\nwrite_results('99_test', profile='smoke', metrics={'x': 1})"
+        ),
     ]
     path = tmp_path / "t.ipynb"
     nbformat.write(nb, path)
@@ -143,6 +147,7 @@ def test_savefig_shows_the_figure_in_a_kernel_and_prints_no_path(tmp_path):
     assert [o.output_type for o in first] == ["display_data"] and "image/png" in first[0].data, first
     assert not any("PosixPath" in json.dumps(o) for o in first)
     assert second[0].data["text/plain"] == "[]"  # closed once shown: no second copy at the end of the cell
+    assert nb.cells[2].outputs[0].data["text/plain"] == "saved build/figures/smoke/99_test.json"
     assert (tmp_path / "build" / "figures" / "smoke" / "99_test.png").exists()
 
 
