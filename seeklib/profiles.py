@@ -13,6 +13,7 @@ Each notebook owns one section of ``BUDGETS`` below.
 
 from __future__ import annotations
 
+import copy
 import os
 from typing import Any
 
@@ -301,7 +302,8 @@ BUDGETS["05_d3qn_atari"] = {
         "eval_episodes": 1,
         "eval_max_steps": 200,
         "gif_steps": 30,
-        "ablation": {},
+        "workers": 1,
+        "ablation": {"PongNoFrameskip-v4": {"steps": 240, "seeds": [0], "variants": ["no_double"]}},
     },
     "tutorial": {
         "games": {"PongNoFrameskip-v4": 30_000, "BreakoutNoFrameskip-v4": 20_000},
@@ -311,17 +313,30 @@ BUDGETS["05_d3qn_atari"] = {
         "eval_episodes": 2,
         "eval_max_steps": 5_000,
         "gif_steps": 300,
+        "workers": 2,
         "ablation": {},
     },
+    # The report recipe is D3QNConfig's defaults (lesson 05, section 7 says why each was chosen); the main runs
+    # are 1M agent steps per game and seed, evaluated every 50k steps over 10 full games at eps 0.001.
+    # The ablation trains each variant on Pong for "steps" with "seeds"; its D3QN reference is the main
+    # runs' evaluation at that step (the first N steps of a longer run are that shorter run: no schedule
+    # depends on total_steps).
     "report": {
-        "games": {"PongNoFrameskip-v4": 500_000, "BreakoutNoFrameskip-v4": 500_000},
-        "seeds": [0],
-        "agent": {"learning_starts": 10_000, "eps_decay_steps": 50_000},
-        "eval_every": 25_000,
-        "eval_episodes": 5,
+        "games": {"PongNoFrameskip-v4": 1_000_000, "BreakoutNoFrameskip-v4": 1_000_000},
+        "seeds": [0, 1, 2],
+        "agent": {},
+        "eval_every": 50_000,
+        "eval_episodes": 10,
         "eval_max_steps": 27_000,
         "gif_steps": 1_000,
-        "ablation": {},
+        "workers": 2,
+        "ablation": {
+            "PongNoFrameskip-v4": {
+                "steps": 400_000,
+                "seeds": [0, 1],
+                "variants": ["no_double", "no_dueling", "no_per", "n_step_1", "seed_recipe"],
+            }
+        },
     },
     "paper": {
         "games": {"PongNoFrameskip-v4": 5_000_000, "BreakoutNoFrameskip-v4": 5_000_000},
@@ -331,8 +346,13 @@ BUDGETS["05_d3qn_atari"] = {
         "eval_episodes": 10,
         "eval_max_steps": 27_000,
         "gif_steps": 2_000,
+        "workers": 2,
         "ablation": {
-            "PongNoFrameskip-v4": {"steps": 1_000_000, "variants": ["no_double", "no_dueling", "no_per", "n_step_1"]}
+            "PongNoFrameskip-v4": {
+                "steps": 1_000_000,
+                "seeds": [0, 1, 2],
+                "variants": ["no_double", "no_dueling", "no_per", "n_step_1", "seed_recipe"],
+            }
         },
     },
 }
@@ -378,8 +398,8 @@ BUDGETS["06_td3_mujoco"] = {
 
 
 def budget(notebook: str, profile: str) -> dict[str, Any]:
-    """The parameters of ``notebook`` under ``profile`` (a copy; unknown names fail clearly)."""
+    """The parameters of ``notebook`` under ``profile`` (an independent deep copy; unknown names fail clearly)."""
     check_profile(profile)
     if notebook not in BUDGETS:
         raise ValueError(f"unknown notebook {notebook!r}; valid notebooks: {', '.join(sorted(BUDGETS))}")
-    return dict(BUDGETS[notebook][profile])
+    return copy.deepcopy(BUDGETS[notebook][profile])  # a notebook may edit its copy, nested dicts included

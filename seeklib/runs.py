@@ -1,7 +1,14 @@
 """Where runs live and what they record about themselves: the run root, provenance, resume checks, stops.
 
 * ``run_root()``: every run directory lives under one root, ``$SEEKLIB_RUN_ROOT`` (default ``runs/`` in the
-  current folder). Long runs belong outside the work tree, so a fresh clone or a new checkout keeps them.
+  project: ``$SEEKLIB_ROOT`` or the checkout). Long runs belong outside the work tree (set the variable), so a
+  fresh clone or a new checkout keeps them. One layout under it:
+
+  | who                         | run directory                                        |
+  |-----------------------------|------------------------------------------------------|
+  | the CLI (``seeklib.run``)   | ``<root>/<env>__<algo>__<seed>``                     |
+  | a sweep (``seeklib.sweep``) | ``<root>/<env>__<algo>__<key=value...>__seed<k>``    |
+  | a lesson                    | ``<root>/<notebook>/<profile>/<run name>`` (``lesson_runs``) |
 * ``provenance()``: the commit that trains a run (with ``-dirty`` when the tree has uncommitted changes),
   the machine and the library versions; a run writes it to ``provenance.json`` at each start and resume.
 * ``config_differences(old, new)``: which keys of two run configs differ, so ``--resume`` can refuse a run
@@ -25,9 +32,22 @@ from typing import Any
 RESUMABLE_KEYS = frozenset({"total_steps"})
 
 
+def project_root() -> Path:
+    """``$SEEKLIB_ROOT`` (a hosted notebook's working folder), else the checkout holding this package."""
+    return Path(os.environ.get("SEEKLIB_ROOT") or Path(__file__).resolve().parent.parent)
+
+
 def run_root() -> Path:
-    """The folder all run directories live under: ``$SEEKLIB_RUN_ROOT`` or ``./runs``."""
-    return Path(os.environ.get("SEEKLIB_RUN_ROOT") or "runs")
+    """The folder all run directories live under: ``$SEEKLIB_RUN_ROOT``, else ``runs/`` in the project."""
+    env = os.environ.get("SEEKLIB_RUN_ROOT")
+    return Path(env) if env else project_root() / "runs"
+
+
+def lesson_runs(notebook: str, profile: str) -> Path:
+    """``<run root>/<notebook>/<profile>``: where a lesson's trainings live (created)."""
+    out = run_root() / notebook / profile
+    out.mkdir(parents=True, exist_ok=True)
+    return out
 
 
 def git_commit(path: str | os.PathLike | None = None) -> str:

@@ -336,10 +336,26 @@ class D3QNAgent(CheckpointMixin):
             "torch_rng": torch.get_rng_state(),
         }
 
+    def policy_checkpoint(self) -> dict:
+        """A checkpoint with the online net only (13 MB instead of 53): enough for ``act``, not to train on.
+
+        ``seeklib.load_agent`` reads it like a full one; the target net is then a copy of the online net and the
+        optimiser starts afresh. This is what lesson 05 keeps beside its figures.
+        """
+        payload = self.checkpoint()
+        payload["state"] = {
+            "q": self.q.state_dict(),
+            "env_steps": self.env_steps,
+            "updates": self.updates,
+            "seed": self.seed,
+        }
+        return payload
+
     def load_state_dict(self, state: dict) -> None:
         self.q.load_state_dict(state["q"])
-        self.q_target.load_state_dict(state["q_target"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        self.q_target.load_state_dict(state.get("q_target", state["q"]))  # a policy checkpoint has no target
+        if "optimizer" in state:
+            self.optimizer.load_state_dict(state["optimizer"])
         self.env_steps, self.updates = int(state["env_steps"]), int(state["updates"])
         self.seed = int(state.get("seed", self.seed))  # older checkpoints did not keep it
         if "rng" in state:
@@ -616,20 +632,25 @@ def train_d3qn(
 
 
 def play_frames(
-    agent: D3QNAgent, env_id: str, steps: int = 1_000, seed: int = 2_000_000
+    agent: D3QNAgent, env_id: str, steps: int = 1_000, seed: int = 2_000_000, epsilon: float = 0.0
 ) -> tuple[list[np.ndarray], dict[str, float]]:
-    """Play one greedy game (evaluation variant) for at most ``steps`` agent steps; return its frames.
+    """Play one game (evaluation variant) for at most ``steps`` agent steps; return its frames.
 
+    The agent acts greedily but for a random action with probability ``epsilon`` (the evaluation's rate).
     The frames are the screens rendered at each agent step, upscaled 2x (HxWx3 uint8); write them with
     ``seeklib.figures.save_gif``. Also returns ``{"score": real game score, "steps": agent steps played}``.
     """
     from seeklib.envs.atari import make_atari
 
     env = make_atari(env_id, train=False, render_mode="rgb_array")
+    rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     frames, score, played = [env.render()], 0.0, 0
     for _ in range(steps):
-        obs, r, te, tr, _ = env.step(agent.act(obs, explore=False))
+        action = agent.act(obs, explore=False)
+        if epsilon > 0 and rng.random() < epsilon:
+            action = int(rng.integers(env.action_space.n))
+        obs, r, te, tr, _ = env.step(action)
         score += r
         played += 1
         frames.append(env.render())

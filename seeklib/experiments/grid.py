@@ -41,6 +41,7 @@ class RunSpec:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     device: str = "auto"  # "auto" | "cpu" | "cuda"; on Ray only "cuda" asks the cluster for a GPU
     kill_once_at_step: int | None = None  # tests only: the worker SIGKILLs itself once, at this step
+    loop_kwargs: dict[str, Any] = field(default_factory=dict)  # extra arguments of the loop (eval_max_steps, ...)
 
     @property
     def run_name(self) -> str:
@@ -48,7 +49,7 @@ class RunSpec:
 
 
 # Fields added after runs were cached: left out of the key at their defaults, so old done.json files still match.
-_LATER_FIELDS = {"device": "auto", "kill_once_at_step": None}
+_LATER_FIELDS = {"device": "auto", "kill_once_at_step": None, "loop_kwargs": {}}
 
 
 def _key(spec: RunSpec) -> str:
@@ -108,6 +109,7 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
             resume=resume,
             progress=False,
             _stop_at=kill_at,
+            **spec.loop_kwargs,
         )
     else:
         from seeklib.agents import make_agent
@@ -132,6 +134,7 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
             log_every=min(1_000, max(50, spec.total_steps // 50)),
             extra_config={"env_name": spec.env_id, "grid_name": spec.name},
             _stop_at=kill_at,
+            **spec.loop_kwargs,
         )
     if kill_at is not None:  # rows past the last checkpoint are on disk now: die as a killed worker would
         (run_dir / "killed_once").write_text(str(kill_at))
@@ -243,12 +246,10 @@ def run_grid(
 
 
 def runs_root(notebook: str, profile: str) -> Path:
-    """``build/runs/<notebook>/<profile>``: where a lesson's trainings live (ignored by git)."""
-    from seeklib.figures import REPO_ROOT
+    """Where a lesson's trainings live: ``seeklib.runs.lesson_runs`` (``<run root>/<notebook>/<profile>``)."""
+    from seeklib.runs import lesson_runs
 
-    root = Path(os.environ.get("SEEKLIB_ROOT", REPO_ROOT)) / "build" / "runs" / notebook / profile
-    root.mkdir(parents=True, exist_ok=True)
-    return root
+    return lesson_runs(notebook, profile)
 
 
 def final_metric(run_dirs, column: str = "eval_return_mean", last: int = 3) -> tuple[float, list[float]]:

@@ -645,14 +645,10 @@ def read_csv(run_dir: str | Path, name: str):
 
 
 def runs_dir(profile: str, notebook: str) -> Path:
-    """``build/runs/<profile>/<notebook>`` under the repository (or ``$SEEKLIB_ROOT``); git-ignored."""
-    import os
+    """Where a lesson's trainings live: ``seeklib.runs.lesson_runs`` (``<run root>/<notebook>/<profile>``)."""
+    from seeklib.runs import lesson_runs
 
-    from seeklib.figures import REPO_ROOT
-
-    out = Path(os.environ.get("SEEKLIB_ROOT", REPO_ROOT)) / "build" / "runs" / profile / notebook
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+    return lesson_runs(notebook, profile)
 
 
 def run_variant(
