@@ -2,8 +2,11 @@
 
     OMP_NUM_THREADS=1 python benchmarks/bench_d3qn.py [--env PongNoFrameskip-v4] [--steps 4000] [--threads 1]
 
-Both loops learn on the same game with the same network (Nature torso + dueling head), batch 32, one update
-per 4 agent steps, after the same warm-up. They differ only in engineering:
+Both loops learn on the same game with the same network (Nature torso + dueling head), batch 32, after the
+same warm-up. The plain loop updates once per 4 agent steps (CleanRL's rate); seeklib's loop runs twice, with
+the report recipe (8 games, one update per 8 agent steps) and at the plain loop's rate (one per 4), so the
+engineering and the recipe are measured apart. The printed rate "with evaluation" adds the CPU time of one
+10-game evaluation every 50,000 agent steps (the report's protocol), amortised. They differ in engineering:
 
 | plain fp32 loop                                   | seeklib's ``train_d3qn``                               |
 |---------------------------------------------------|--------------------------------------------------------|
@@ -11,6 +14,7 @@ per 4 agent steps, after the same warm-up. They differ only in engineering:
 | full (4, 84, 84) stacks for obs and next_obs      | each frame stored once, stacks rebuilt by index        |
 | uniform ``np.random.randint`` sampling            | prioritized sampling on the vectorised sum tree, n-step |
 | fp32 NCHW convolutions                            | bf16 autocast + channels-last (oneDNN / AMX)           |
+| glibc's default allocator                         | freed blocks kept (``seeklib.device.keep_freed_memory``) |
 
 It prints agent steps per second (wall clock, and per CPU second of this process, which other load on a
 shared machine does not distort) of both loops side by side, their ratio, and the time of one update
@@ -79,12 +83,15 @@ def plain_fp32_loop(env_id: str, steps: int, warmup: int, seed: int = 0) -> tupl
     return steps / wall, steps / cpu
 
 
-def seeklib_loop(env_id: str, steps: int, warmup: int, num_envs: int, seed: int = 0) -> tuple[float, float, int]:
-    """``train_d3qn`` itself after ``warmup``: steps per wall second, per CPU second, and updates taken."""
+def seeklib_loop(
+    env_id: str, steps: int, warmup: int, num_envs: int, train_freq: int, seed: int = 0
+) -> tuple[float, float, int, object]:
+    """``train_d3qn`` itself after ``warmup``: steps per wall second, per CPU second, updates taken, the agent."""
     from seeklib.agents.d3qn import train_d3qn
 
     common = dict(
         num_envs=num_envs,
+        train_freq=train_freq,
         buffer_size=max(20_000, 2 * (warmup + steps)),
         learning_starts=200,
         eps_decay_steps=1_000,
@@ -99,7 +106,16 @@ def seeklib_loop(env_id: str, steps: int, warmup: int, num_envs: int, seed: int 
     t0, c0 = time.perf_counter(), time.process_time()
     train_d3qn(env_id, steps, None, agent=agent, **common)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return steps / wall, steps / cpu, agent.updates - updates_before
+    return steps / wall, steps / cpu, agent.updates - updates_before, agent
+
+
+def evaluation_seconds(agent, env_id: str, episodes: int = 10) -> float:
+    """CPU seconds of one evaluation of ``episodes`` full games (the report evaluates every 50k agent steps)."""
+    from seeklib.agents.d3qn import evaluate_atari
+
+    c0 = time.process_time()
+    evaluate_atari(agent, env_id, episodes, epsilon=0.001)
+    return time.process_time() - c0
 
 
 def main() -> None:
@@ -107,7 +123,9 @@ def main() -> None:
     p.add_argument("--env", default="PongNoFrameskip-v4")
     p.add_argument("--steps", type=int, default=4_000, help="timed agent steps per loop")
     p.add_argument("--warmup", type=int, default=1_000, help="agent steps before timing (buffer fill)")
-    p.add_argument("--num_envs", type=int, default=4)
+    p.add_argument("--num_envs", type=int, default=8, help="the report recipe's 8")
+    p.add_argument("--train_freq", type=int, default=8, help="the report recipe's 8 (the plain loop: 4)")
+    p.add_argument("--eval_every", type=int, default=50_000, help="the report's evaluation period (amortised)")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args()
     torch.set_num_threads(args.threads)
@@ -120,15 +138,30 @@ def main() -> None:
 
     ut = update_timings()
     print("update time per batch of 32 (ms of CPU time):  " + ",  ".join(f"{k}: {v:.1f}" for k, v in ut.items()))
-    plain, plain_cpu = plain_fp32_loop(args.env, args.steps, args.warmup)
-    ours, ours_cpu, updates = seeklib_loop(args.env, args.steps, args.warmup, args.num_envs)
+    from seeklib.device import keep_freed_memory
+
+    plain, plain_cpu = plain_fp32_loop(args.env, args.steps, args.warmup)  # glibc defaults, as a plain script
+    keep_freed_memory()  # what train_d3qn does; from here on for the rest of this process
+    rows = []
+    for freq in sorted({args.train_freq, 4}, reverse=True):
+        ours, ours_cpu, updates, agent = seeklib_loop(args.env, args.steps, args.warmup, args.num_envs, freq)
+        rows.append((freq, ours, ours_cpu, updates))
+    eval_s = evaluation_seconds(agent, args.env)
     print(
-        f"whole training loop, agent steps per wall second:  plain fp32 DQN loop {plain:.1f}  |  seeklib "
-        f"train_d3qn {ours:.1f}  ({updates} updates)  ->  {ours / plain:.2f}x"
+        f"plain fp32 DQN loop (one game, one update of 32 per 4 steps): {plain:.1f} agent steps/s wall, "
+        f"{plain_cpu:.1f} per CPU second"
     )
+    for freq, ours, ours_cpu, updates in rows:
+        label = "the report recipe" if freq == args.train_freq else "the plain loop's replay ratio"
+        with_eval = 1.0 / (1.0 / ours_cpu + eval_s / args.eval_every)
+        print(
+            f"seeklib train_d3qn, {args.num_envs} games, one update per {freq} steps ({label}): {ours:.1f} wall, "
+            f"{ours_cpu:.1f} per CPU second ({updates} updates) -> {ours_cpu / plain_cpu:.2f}x the plain loop; "
+            f"with one 10-game evaluation ({eval_s:.1f} CPU s) every {args.eval_every:,} steps: {with_eval:.1f}"
+        )
     print(
-        f"whole training loop, agent steps per CPU second:   plain fp32 DQN loop {plain_cpu:.1f}  |  seeklib "
-        f"train_d3qn {ours_cpu:.1f}  ->  {ours_cpu / plain_cpu:.2f}x  (CPU time: robust to other load)"
+        f"CPU: {os.uname().machine}, torch capability {torch.backends.cpu.get_cpu_capability()}, "
+        f"native bf16: {__import__('seeklib.agents.d3qn', fromlist=['x']).native_bf16(torch.device('cpu'))}"
     )
 
 
