@@ -181,8 +181,10 @@ def test_book_of_the_smoke_course():
     if stale:
         env = {**os.environ, "OMP_NUM_THREADS": "1"}
         run = subprocess.run(
-            [sys.executable, "-m", "seeklib.course", "--profile", "smoke", "--no-report", "--only", *stale],
-            capture_output=True, text=True, env=env, cwd=ROOT, timeout=1800,
+            # each lesson runs in about a minute; the wider limit keeps a loaded 2-core machine from failing it
+            [sys.executable, "-m", "seeklib.course", "--profile", "smoke", "--no-report", "--timeout", "900",
+             "--only", *stale],
+            capture_output=True, text=True, env=env, cwd=ROOT, timeout=3600,
         )  # fmt: skip
         assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
     made = book.build_book("smoke", build)
