@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from seeklib.checkpoint import load_checkpoint, save_checkpoint
+from seeklib.checkpoint import load_checkpoint, load_run_replay, save_run_checkpoint
 from seeklib.logger import RunLogger
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation episodes use seeds never used for training resets
@@ -103,7 +103,7 @@ def train(
         resume: continue from ``run_dir/checkpoint.pt`` if present.
         checkpoint_every: steps between checkpoints (default ``eval_every``, or 10,000 if that is 0).
         log_every: steps between rows of averaged losses in ``progress.csv``.
-        save_buffer: also checkpoint the replay buffer (``buffer.pt``) so a resume is exact.
+        save_buffer: also checkpoint the replay buffer (``replay-<step>.pt``, named by the checkpoint).
 
     Returns:
         ``{"run_dir", "step", "episodes", "wall_time_s", "last_eval", "returns"}``.
@@ -128,9 +128,12 @@ def train(
             payload = load_checkpoint(ckpt)
             agent.load_state_dict(payload["state"])
             step, episodes = int(payload["train"]["step"]), int(payload["train"]["episodes"])
-            buf = run_dir / "buffer.pt"
-            if save_buffer and buf.exists() and hasattr(agent, "buffer"):
-                agent.buffer.load_state_dict(load_checkpoint(buf))
+            if save_buffer and hasattr(agent, "buffer"):
+                replay_state = load_run_replay(run_dir, payload)  # the replay-<step>.pt this checkpoint names
+                if replay_state is None and (run_dir / "buffer.pt").exists():  # names none: the old layout
+                    replay_state = load_checkpoint(run_dir / "buffer.pt")
+                if replay_state is not None:
+                    agent.buffer.load_state_dict(replay_state)
             first_reset_seed = seed + 7919 * (episodes + 1)  # a fresh episode, not a replay of the first
         logger = RunLogger(run_dir, config, resume=resume, tensorboard=tensorboard)
         if resume:
@@ -141,11 +144,11 @@ def train(
     def checkpoint() -> None:
         if run_dir is None:
             return
-        if save_buffer and hasattr(agent, "buffer"):
-            save_checkpoint(run_dir / "buffer.pt", agent.buffer.state_dict())
-        payload = agent.checkpoint()
-        payload["train"] = {"step": step, "episodes": episodes, "seed": seed}
-        save_checkpoint(run_dir / "checkpoint.pt", payload)
+        # replay-<step>.pt first, then the checkpoint.pt that names it: a kill between the two writes leaves the
+        # previous checkpoint with its own replay file, never a buffer newer than the checkpoint
+        replay = agent.buffer.state_dict() if save_buffer and hasattr(agent, "buffer") else None
+        save_run_checkpoint(run_dir, agent.checkpoint(), {"step": step, "episodes": episodes, "seed": seed}, replay)
+        (run_dir / "buffer.pt").unlink(missing_ok=True)  # the old layout's buffer, superseded from here on
 
     start = time.time()
     last_eval: dict[str, float] = {}

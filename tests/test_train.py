@@ -57,6 +57,10 @@ def test_killed_run_resumes_with_same_steps_and_no_lost_rows(tmp_path):
     loss_steps = [int(r["step"]) for r in rows(tmp_path / "progress.csv") if r.get("loss/q")]
     assert loss_steps == sorted(set(loss_steps)) and loss_steps[-1] == 2_000
     assert load_checkpoint(tmp_path)["state"]["steps"] == 2_000
+    # it went on from step 800, not from 0: this call played only the episodes after 800, the first one from 800
+    after = [r for r in rows(tmp_path / "progress.csv") if r["episode_return"] and int(r["step"]) > 800]
+    assert len(out["returns"]) == len(after) > 0
+    assert int(after[0]["step"]) - int(after[0]["episode_length"]) == 800
 
 
 def test_corrupt_and_code_checkpoints_fail_clearly(tmp_path):
@@ -119,3 +123,76 @@ def test_checkpoint_with_unknown_config_field_fails_clearly(tmp_path):
     save_checkpoint(tmp_path / "checkpoint.pt", payload)
     with pytest.raises(CheckpointError, match="unknown DQNConfig field"):
         seeklib.load_agent(tmp_path)
+
+
+def _buffer_arrays(buf) -> dict:
+    n = buf.size
+    obs = np.concatenate([v[:n].reshape(n, -1) for v in (*buf.obs.values(), *buf.next_obs.values())], axis=1)
+    return {"obs": obs, "actions": buf.actions[:n].copy(), "rewards": buf.rewards[:n].copy(), "pos": buf.pos, "size": n}
+
+
+def _assert_same_buffer(a, b) -> None:
+    x, y = _buffer_arrays(a), _buffer_arrays(b)
+    assert x["size"] == y["size"] and x["pos"] == y["pos"]
+    for k in ("obs", "actions", "rewards"):
+        np.testing.assert_array_equal(x[k], y[k])
+
+
+def test_resume_restores_the_counters_generators_and_buffer_of_the_checkpoint(tmp_path):
+    """What a run holds at its checkpoint is what the resumed agent starts from: counters, both generators (so
+    exploration and replay sampling continue instead of replaying the draws of step 0) and the buffer."""
+    from seeklib.agents.base import rng_state
+
+    kw = dict(eval_every=0, checkpoint_every=300, progress=False)
+    first = agent(buffer_size=400)  # the ring wraps before the checkpoint: its cursor must come back too
+    train(first, make, 900, tmp_path, _stop_at=600, **kw)  # stopped right after its checkpoint at 600
+    second = agent(buffer_size=400)
+    out = train(second, make, 600, tmp_path, resume=True, **kw)  # 600 steps asked, 600 done: nothing to train
+    assert out["step"] == 600 and out["returns"] == []
+    assert (second.steps, second.updates, second.hard_sync.count) == (first.steps, first.updates, first.hard_sync.count)
+    assert rng_state(second.rng) == rng_state(first.rng) != rng_state(np.random.default_rng(0))
+    assert rng_state(second.buffer.rng) == rng_state(first.buffer.rng)
+    _assert_same_buffer(second.buffer, first.buffer)
+    for p, q in zip(second.q.parameters(), first.q.parameters()):
+        torch.testing.assert_close(p, q, rtol=0, atol=0)
+
+
+def test_a_replay_file_newer_than_the_checkpoint_is_ignored_on_resume(tmp_path):
+    """A kill between the two writes of a checkpoint leaves ``replay-<later step>.pt`` beside a ``checkpoint.pt``
+    that still names the previous one: the resume takes the buffer the checkpoint names, and the next checkpoint
+    removes the orphan."""
+    kw = dict(eval_every=0, checkpoint_every=200, progress=False)
+    first = agent()
+    train(first, make, 800, tmp_path, _stop_at=400, **kw)
+    payload = load_checkpoint(tmp_path)
+    assert payload["train"]["replay_file"] == "replay-0000000400.pt"
+    assert sorted(p.name for p in tmp_path.glob("replay-*.pt")) == ["replay-0000000400.pt"]
+    assert not (tmp_path / "buffer.pt").exists()
+    # the kill between the writes of step 600: its replay file is on disk, its checkpoint never was
+    later = agent()
+    train(later, make, 700, None, eval_every=0, progress=False)  # a buffer that is not the checkpoint's
+    save_checkpoint(tmp_path / "replay-0000000600.pt", later.buffer.state_dict())
+    second = agent()
+    train(second, make, 400, tmp_path, resume=True, **kw)  # loads, trains nothing
+    _assert_same_buffer(second.buffer, first.buffer)
+    assert second.buffer.size == 400 != later.buffer.size
+    third = agent()
+    train(third, make, 600, tmp_path, resume=True, **kw)  # one checkpoint more, at 600
+    assert load_checkpoint(tmp_path)["train"]["replay_file"] == "replay-0000000600.pt"
+    assert sorted(p.name for p in tmp_path.glob("replay-*.pt")) == ["replay-0000000600.pt"]
+    assert third.buffer.size == load_checkpoint(tmp_path / "replay-0000000600.pt")["size"] == 600
+
+
+def test_an_old_run_directory_with_buffer_pt_still_resumes(tmp_path):
+    """Run directories written before ``replay-<step>.pt``: a checkpoint that names no replay file, a buffer.pt."""
+    kw = dict(eval_every=0, checkpoint_every=200, progress=False)
+    first = agent()
+    train(first, make, 800, tmp_path, _stop_at=400, **kw)
+    payload = load_checkpoint(tmp_path)
+    (tmp_path / payload["train"].pop("replay_file")).rename(tmp_path / "buffer.pt")
+    save_checkpoint(tmp_path / "checkpoint.pt", payload)
+    second = agent()
+    train(second, make, 400, tmp_path, resume=True, **kw)
+    _assert_same_buffer(second.buffer, first.buffer)
+    train(agent(), make, 600, tmp_path, resume=True, **kw)  # the next checkpoint moves the run to the new layout
+    assert not (tmp_path / "buffer.pt").exists() and (tmp_path / "replay-0000000600.pt").exists()

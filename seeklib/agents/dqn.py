@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from seeklib.agents.base import CheckpointMixin
+from seeklib.agents.base import CheckpointMixin, rng_state, set_rng_state
 from seeklib.buffers import PrioritizedReplayBuffer, ReplayBuffer
 from seeklib.device import resolve_device
 from seeklib.nets.mlp import QNetwork
@@ -170,6 +170,8 @@ class DQNAgent(CheckpointMixin):
             "steps": self.steps,
             "updates": self.updates,
             "hard_sync_count": self.hard_sync.count,
+            "rng": rng_state(self.rng),  # exploration draws continue after a resume instead of starting over
+            "buffer_rng": rng_state(self.buffer.rng),  # and so do the replay samples
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -178,3 +180,6 @@ class DQNAgent(CheckpointMixin):
         self.optimizer.load_state_dict(state["optimizer"])
         self.steps, self.updates = int(state["steps"]), int(state["updates"])
         self.hard_sync.count = int(state["hard_sync_count"])
+        if "rng" in state:  # checkpoints written before the generators were kept restart them from the seed
+            set_rng_state(self.rng, state["rng"])
+            set_rng_state(self.buffer.rng, state["buffer_rng"])
