@@ -45,10 +45,17 @@ def test_cli_trains_and_resumes(tmp_path):
         "--no_progress",
     ]
     assert run_cli(*base, "--total_steps", "600").returncode == 0
+    first = (tmp_path / "progress.csv").read_text().splitlines()
     out = run_cli(*base, "--total_steps", "900", "--resume")
     assert out.returncode == 0, out.stderr
     assert "900 steps" in out.stdout
     assert (tmp_path / "eval.csv").read_text().count("\n") == 4  # header + 300, 600, 900
+    # it continued at step 600: the rows up to 600 are the first run's, and the first episode after it began at 600
+    # (in the first run no episode ended at 600, so a run that started over would log one that began before it)
+    rows = (tmp_path / "progress.csv").read_text().splitlines()
+    assert rows[: len(first)] == first and all(int(r.split(",")[0]) < 600 for r in first[1:])
+    step, _, length = rows[len(first)].split(",")[:3]
+    assert int(step) - int(length) == 600
 
 
 def test_cli_trains_lesson_04s_best_setting_with_its_wrappers(tmp_path):

@@ -134,3 +134,169 @@ def test_train_d3qn_writes_run_dir_and_resumes(tmp_path):
     out2 = train_d3qn("PongNoFrameskip-v4", 600, tmp_path, eval_every=400, resume=True, **kw)
     assert out2["step"] == 600
     assert len((tmp_path / "eval.csv").read_text().splitlines()) == 3
+    # it continued from step 400 (200 steps in this call), counters and replay included, and says so
+    assert out2["steps_per_s"] * out2["wall_time_s"] == pytest.approx(200)
+    assert out2["agent"].env_steps == 600 and out2["agent"].replay.transitions_added == 600
+    assert out2["agent"].updates > out["agent"].updates
+    assert json.loads((tmp_path / "provenance.json").read_text())["resumes"] == 1
+
+
+# ---- D3QNAgent.learn on a fixed batch, against the targets computed by hand ----------------------------------
+GAMMA, ALPHA, PER_EPS = 0.9, 0.5, 1e-6
+
+
+def _fixed_batch_learn(monkeypatch) -> dict:
+    """One ``learn()`` on a hand-made ``FrameBatch`` of 4 transitions, with every number needed to check it.
+
+    Rows: 0 an ordinary 3-step return (discount gamma^3), 1 terminated after 1 step (no bootstrap), 2 truncated
+    after 2 steps (still bootstraps, with gamma^2), 3 an ordinary 3-step return with a small importance weight.
+    The target net is the online net with its advantage biases shifted, so the two nets disagree on a* and on
+    the values: a target that swapped them would come out different (checked below).
+    """
+    import seeklib.agents.d3qn as d3qn
+    from seeklib.buffers.frame_buffer import FrameBatch
+
+    cfg = D3QNConfig(buffer_size=200, batch_size=4, learning_starts=0, n_step=3, gamma=GAMMA, alpha=ALPHA,
+                     per_eps=PER_EPS, target_period=1_000, hidden=16, precision="fp32", num_envs=1)  # fmt: skip
+    agent = D3QNAgent(OBS, gym.spaces.Discrete(3), cfg, device="cpu", seed=0)
+    rng = np.random.default_rng(0)
+    obs = rng.integers(0, 256, (4, 84, 84), dtype=np.uint8)
+    for _ in range(30):  # real slots in the sum tree, so the new priorities have somewhere to go
+        nxt = np.concatenate([obs[1:], rng.integers(0, 256, (1, 84, 84), dtype=np.uint8)])
+        agent.observe(obs, int(rng.integers(3)), 0.0, nxt, False, False)
+        obs = nxt
+    with torch.no_grad():
+        agent.q.advantage[2].bias.copy_(torch.tensor([0.8, -0.5, 0.3]))
+        agent.q_target.advantage[2].bias.copy_(torch.tensor([-0.6, 0.9, 0.1]))
+        agent.q_target.value[2].bias.add_(0.7)
+    m = np.array([3, 1, 2, 3])
+    batch = FrameBatch(
+        obs=rng.integers(0, 256, (4, 4, 84, 84), dtype=np.uint8),
+        actions=np.array([0, 2, 1, 1]),
+        rewards=np.array([2.5, -1.0, 0.3, 0.1], np.float32),  # the m-step returns R
+        next_obs=rng.integers(0, 256, (4, 4, 84, 84), dtype=np.uint8),
+        terminated=np.array([0.0, 1.0, 0.0, 0.0], np.float32),
+        truncated=np.array([0.0, 0.0, 1.0, 0.0], np.float32),
+        weights=np.array([1.0, 0.6, 0.9, 0.2], np.float32),
+        indices=np.flatnonzero(agent.replay.valid)[[0, 3, 6, 9]],
+        discounts=(GAMMA**m).astype(np.float32),
+        n_steps=m,
+    )
+    monkeypatch.setattr(agent.replay, "sample", lambda batch_size: batch)
+    t = batch.to_torch()
+    with torch.no_grad():  # the nets as learn() finds them
+        q_sa = agent.q(t.obs).numpy()[np.arange(4), batch.actions]
+        q_next_online, q_next_target = agent.q(t.next_obs).numpy(), agent.q_target(t.next_obs).numpy()
+    seen = {}
+    huber = d3qn.weighted_huber
+
+    def spy(q, y, weights, delta=1.0):
+        seen.update(q=q.detach().numpy().copy(), y=y.detach().numpy().copy())
+        return huber(q, y, weights, delta)
+
+    monkeypatch.setattr(d3qn, "weighted_huber", spy)
+    out = agent.learn()
+    return {"agent": agent, "batch": batch, "m": m, "q_sa": q_sa, "online": q_next_online,
+            "target": q_next_target, "seen": seen, "out": out}  # fmt: skip
+
+
+def _hand_targets(r, online, target, m, bootstrap, double=True) -> np.ndarray:
+    """y_i = R_i + gamma^m_i Q'(s'_i, argmax_a Q(s'_i, a)) where ``bootstrap``, else y_i = R_i."""
+    y = np.array(r, np.float64)
+    for i in range(len(y)):
+        a_star = int(np.argmax(online[i] if double else target[i]))
+        if bootstrap[i]:
+            y[i] += GAMMA ** m[i] * target[i, a_star]
+    return y
+
+
+def _huber(x, delta=1.0):
+    x = np.abs(x)
+    return np.where(x <= delta, 0.5 * x**2, delta * (x - 0.5 * delta))
+
+
+def test_learn_online_net_selects_target_net_evaluates(monkeypatch):
+    run = _fixed_batch_learn(monkeypatch)
+    b, online, target = run["batch"], run["online"], run["target"]
+    y = _hand_targets(b.rewards, online, target, run["m"], bootstrap=[True, False, True, True])
+    np.testing.assert_allclose(run["seen"]["y"], y, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(run["seen"]["q"], run["q_sa"], rtol=1e-5, atol=1e-6)
+    # the check can tell: with the nets swapped (target selects, online evaluates) y would be this instead
+    swapped = _hand_targets(b.rewards, target, online, run["m"], bootstrap=[True, False, True, True])
+    assert np.abs(swapped - y).max() > 0.1
+    assert (online.argmax(1) != target.argmax(1)).any()
+
+
+def test_learn_discounts_the_bootstrap_with_gamma_to_the_m(monkeypatch):
+    run = _fixed_batch_learn(monkeypatch)
+    b, online, target = run["batch"], run["online"], run["target"]
+    a_star = online.argmax(1)
+    y = run["seen"]["y"]
+    assert y[0] == pytest.approx(2.5 + 0.9**3 * target[0, a_star[0]], abs=1e-5)  # m = 3: gamma^3 = 0.729
+    assert y[3] == pytest.approx(0.1 + 0.9**3 * target[3, a_star[3]], abs=1e-5)
+    assert y[2] == pytest.approx(0.3 + 0.9**2 * target[2, a_star[2]], abs=1e-5)  # m = 2 (cut by the time limit)
+    one_step = b.rewards + GAMMA * target[np.arange(4), a_star] * np.array([1, 0, 1, 1])  # gamma in place of gamma^m
+    assert np.abs(one_step - y)[[0, 2, 3]].min() > 1e-3
+
+
+def test_learn_bootstraps_on_truncation_and_not_on_termination(monkeypatch):
+    run = _fixed_batch_learn(monkeypatch)
+    target, online = run["target"], run["online"]
+    y = run["seen"]["y"]
+    assert y[1] == pytest.approx(-1.0, abs=1e-6)  # terminated: y = R
+    bootstrap = 0.9**2 * target[2, online[2].argmax()]
+    assert abs(bootstrap) > 0.05 and y[2] == pytest.approx(0.3 + bootstrap, abs=1e-5)  # truncated: R + gamma^2 Q'
+
+
+def test_learn_huber_loss_with_importance_weights_and_new_priorities(monkeypatch):
+    run = _fixed_batch_learn(monkeypatch)
+    b, agent = run["batch"], run["agent"]
+    y = _hand_targets(b.rewards, run["online"], run["target"], run["m"], bootstrap=[True, False, True, True])
+    td = y - run["q_sa"]
+    assert (np.abs(td) > 1).any() and (np.abs(td) < 1).any()  # both branches of the Huber loss are in the batch
+    loss = np.mean(b.weights * _huber(td))
+    assert run["out"]["loss/q"] == pytest.approx(loss, rel=1e-5)
+    assert run["out"]["loss/q"] != pytest.approx(np.mean(_huber(td)), rel=1e-3)  # the weights count
+    assert run["out"]["q/mean"] == pytest.approx(run["q_sa"].mean(), abs=1e-6)
+    assert run["out"]["td/abs_mean"] == pytest.approx(np.abs(td).mean(), rel=1e-5)
+    # p_i = (|delta_i| + eps)^alpha, written to the sampled slots of the sum tree
+    np.testing.assert_allclose(agent.replay.tree.leaves[b.indices], (np.abs(td) + PER_EPS) ** ALPHA, rtol=1e-5)
+    assert agent.replay.max_priority >= ((np.abs(td) + PER_EPS) ** ALPHA).max() - 1e-6
+    assert agent.updates == 1
+
+
+class FrameBandit(gym.Env):
+    """A contextual bandit in D3QN's own observations: each one-step episode shows four 84 x 84 frames with a
+    bright band in one of three places; the action of the same index pays 1, the others 0. Random play earns
+    1/3 on average, a policy that reads the band earns 1."""
+
+    observation_space = OBS
+    action_space = gym.spaces.Discrete(3)
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.context = int(self.np_random.integers(3))
+        frames = np.zeros((4, 84, 84), np.uint8)
+        frames[:, :, 28 * self.context : 28 * self.context + 28] = 255
+        self.frames = frames
+        return frames, {}
+
+    def step(self, action):
+        after = np.concatenate([self.frames[1:], np.zeros((1, 84, 84), np.uint8)])  # a stack: one new (blank) frame
+        return after, float(int(action) == self.context), True, False, {}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_d3qn_learns_a_bandit_it_can_only_solve_by_reading_its_frames():
+    """The whole D3QN update (dueling head, double targets, PER, n-step buffer) through ``seeklib.train.train``."""
+    from seeklib.train import evaluate, train
+
+    cfg = D3QNConfig(buffer_size=2_000, batch_size=16, learning_starts=100, train_freq=1, target_period=50, lr=1e-3,
+                     eps_decay_steps=300, eps_end=0.05, hidden=32, precision="fp32", num_envs=1)  # fmt: skip
+    agent = D3QNAgent(OBS, FrameBandit.action_space, cfg, device="cpu", seed=0)
+    assert evaluate(agent, FrameBandit(), episodes=60)["eval_return_mean"] < 0.6  # untrained: about one in three
+    # measured (seeds 0 and 1): 0.42 and 0.32 at step 100, 1.00 from step 200 on (100 updates)
+    train(agent, lambda train: FrameBandit(), 300, None, eval_every=0, progress=False, seed=0)
+    assert agent.updates == 201
+    assert evaluate(agent, FrameBandit(), episodes=60)["eval_return_mean"] >= 0.95

@@ -1,5 +1,6 @@
 """DDPG (seed 003, eq. 1-5): target and both losses against hand-computed values, protocol, checkpoints."""
 
+import copy
 import math
 
 import gymnasium as gym
@@ -109,8 +110,11 @@ def test_learn_steps_critic_then_actor_and_soft_updates_targets():
     new_ws = old_ws - 0.1 * grad_ws
     assert agent.critic.ws.item() == pytest.approx(new_ws, abs=1e-6)
     assert agent.critic_target.ws.item() == pytest.approx(0.75 * old_target_ws + 0.25 * new_ws, abs=1e-6)
-    # the actor's step moved k along +dq/dk = wa * s * (1 - tanh^2) with the *updated* critic's wa
-    assert agent.actor.k.item() != 0.5
+    # the actor's step: k <- k + lr * d/dk mean_B q(s, tanh(k s)) = k + lr * mean_B wa s (1 - tanh^2(k s)), with
+    # the *updated* critic's wa (eq. 5 is minimised: the actor climbs q)
+    wa, s = agent.critic.wa.item(), [0.2, -0.4]
+    dq_dk = sum(wa * x * (1 - math.tanh(0.5 * x) ** 2) for x in s) / 2
+    assert abs(dq_dk) > 0.05 and agent.actor.k.item() == pytest.approx(0.5 + 0.1 * dq_dk, abs=1e-6)
     assert agent.critic.ws.requires_grad
 
 
@@ -173,3 +177,57 @@ def test_bad_config_fails_clearly():
         DDPGAgent(OBS, gym.spaces.Discrete(3), device="cpu")
     with pytest.raises(ValueError, match="unknown DDPGConfig field"):
         DDPGConfig.from_dict({"lr": 1.0})
+
+
+# ---- the actor's direction: the deterministic policy gradient, on MLP nets and a fixed batch -------------------
+def _mlp_agent(**cfg) -> tuple[DDPGAgent, Batch]:
+    obs_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    cfg = DDPGConfig(hidden=[16, 16], gamma=0.9, lr_decay_epochs=0, **cfg)
+    agent = DDPGAgent(obs_space, gym.spaces.Box(-2.0, 2.0, (2,), np.float32), cfg, device="cpu", seed=0)
+    g = torch.Generator().manual_seed(0)
+    b = 8
+    batch = Batch(
+        obs=torch.rand(b, 3, generator=g) * 2 - 1,
+        actions=torch.rand(b, 2, generator=g) * 2 - 1,
+        rewards=torch.randn(b, generator=g),
+        next_obs=torch.rand(b, 3, generator=g) * 2 - 1,
+        terminated=torch.zeros(b),
+        truncated=torch.zeros(b),
+        weights=torch.ones(b),
+        indices=torch.arange(b),
+    )
+    return agent, batch
+
+
+def _policy_gradient(critic, actor, obs) -> list[torch.Tensor]:
+    """grad_theta mean_B q(s, mu_theta(s)), by autograd through the critic into the actor's parameters."""
+    return list(torch.autograd.grad(critic(obs, actor(obs)).mean(), list(actor.parameters())))
+
+
+def test_actor_loss_gradient_is_minus_the_deterministic_policy_gradient():
+    agent, batch = _mlp_agent()
+    dpg = _policy_gradient(agent.critic, agent.actor, batch.obs)
+    assert sum(float(g.abs().sum()) for g in dpg) > 1e-3
+    agent.actor.zero_grad()
+    agent.actor_loss(batch.obs).backward()
+    for p, g in zip(agent.actor.parameters(), dpg):
+        torch.testing.assert_close(p.grad, -g)
+
+
+def test_actor_step_climbs_the_policy_gradient_of_the_updated_critic():
+    """One ``learn``: with SGD the actor moves by exactly +lr x the policy gradient of the critic it follows (the
+    one just updated), and mean q(s, mu(s)) under that critic goes up."""
+    lr = 0.05
+    agent, batch = _mlp_agent(optimizer="sgd", actor_lr=lr, critic_lr=0.01)
+    actor_before = copy.deepcopy(agent.actor)
+    critic_before = copy.deepcopy(agent.critic)
+    agent.learn(batch)
+    critic = agent.critic  # updated by the critic step; the actor step leaves it as it is
+    assert any(not torch.equal(p, q) for p, q in zip(critic.parameters(), critic_before.parameters()))
+    dpg = _policy_gradient(critic, actor_before, batch.obs)
+    for new, old, g in zip(agent.actor.parameters(), actor_before.parameters(), dpg):
+        torch.testing.assert_close(new, old + lr * g, rtol=1e-5, atol=1e-7)
+    with torch.no_grad():
+        q_old = critic(batch.obs, actor_before(batch.obs)).mean()
+        q_new = critic(batch.obs, agent.actor(batch.obs)).mean()
+    assert q_new > q_old

@@ -20,13 +20,16 @@ def make_pendulum(train: bool = True):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(600)  # ~30 s of CPU; a loaded machine may take several times that
 def test_a_short_run_on_pendulum_improves_the_return():
     env = make_pendulum()
     agent = DDPGAgent(env.observation_space, env.action_space, EASY, device="cpu", seed=0)
     before = evaluate(agent, make_pendulum(), episodes=3, seed=123)["eval_return_mean"]
     train(agent, make_pendulum, 4_000, None, eval_every=0, seed=0, progress=False)
     after = evaluate(agent, make_pendulum(), episodes=3, seed=123)["eval_return_mean"]
-    assert after > before + 300, (before, after)  # measured: about -1300 -> -150 on this machine
+    # measured: -1,301 -> -435 (seed 0: two of these three starts swung up and held, -132 and -118, one not, -1,055;
+    # seeds 1 and 2 reach -169 and -179). An untrained or broken actor stays near -1,300; -600 asks for two swing-ups.
+    assert after > -600 and after > before + 600, (before, after)
 
 
 def test_resume_continues_and_load_agent_reproduces_actions(tmp_path):
@@ -41,6 +44,10 @@ def test_resume_continues_and_load_agent_reproduces_actions(tmp_path):
     out = train(agent2, make_pendulum, 400, tmp_path, eval_every=200, eval_episodes=1, checkpoint_every=100,
                 resume=True, progress=False)  # fmt: skip
     assert out["step"] == 400 and agent2.num_steps == 400
+    # from the checkpoint at 200: one 200-step episode in this call (a restart from 0 plays two), and learning went
+    # on at once from the restored buffer (updates from step 100 on; an empty buffer would wait 100 steps more)
+    assert len(out["returns"]) == 1
+    assert agent2.num_updates == 400 - 100 + 1 and len(agent2.buffer) == 400
     loaded = load_agent(tmp_path, device="cpu")
     obs = np.array([1.0, 0.0, 0.5], np.float32)
     assert np.allclose(loaded.act(obs, explore=False), agent2.act(obs, explore=False))

@@ -111,7 +111,13 @@ def test_td3_target_on_a_fixed_batch_hand_computed():
     torch.testing.assert_close(y_trunc, torch.tensor([1.0 + 0.9 * 1.0, -1.0 + 0.9 * 3.0]))
     y_term = agent.target(next_obs, rewards, torch.tensor([0.0, 1.0]), noise=noise)
     torch.testing.assert_close(y_term, torch.tensor([1.9, -1.0]))
-    assert math.isclose(math.tanh(0.5) + 0.1 + 0.5, 1.062117, rel_tol=1e-5)
+    # the steps in between, through the agent's own nets: mu'(s'), a~ and both Q'_i(s', a~)
+    mu_next = agent.actor_target(next_obs)
+    torch.testing.assert_close(mu_next, torch.tanh(next_obs))
+    a_next = smoothed_target_action(mu_next, noise, agent._noise_clip, agent._low, agent._high)
+    torch.testing.assert_close(a_next, torch.tensor([[math.tanh(0.5) + 0.1], [1.0]]))
+    q_next = agent.critic_target(next_obs, a_next)
+    torch.testing.assert_close(q_next, torch.tensor([[0.5 + math.tanh(0.5) + 0.1, 3.0], [1.0, 4.0]]))
 
 
 def test_noise_is_scaled_by_the_action_bound():
@@ -210,6 +216,31 @@ def test_delayed_actor_and_target_updates():
     assert _same(_params(agent.actor), actor2) and agent.num_actor_updates == 1
 
 
+def test_actor_step_climbs_the_policy_gradient_of_q1():
+    """Through ``learn`` (the flat-parameter Adam path): the actor's first Adam step is
+    ``+lr * g / (|g| + eps)`` elementwise, ``g = grad_theta mean_B Q_1(s, mu_theta(s))`` under the critic the step
+    followed (the one just updated) -- sign and size -- and it raises mean Q_1(s, mu(s)) under that critic."""
+    import copy
+
+    agent = _filled_agent(policy_delay=1)
+    batch = agent.buffer.sample(agent.config.batch_size)
+    obs = torch.as_tensor(batch.obs)
+    reference = copy.deepcopy(agent.actor)  # plain parameters of their own (not views into the flat tensor)
+    for p, q in zip(reference.parameters(), agent.actor.parameters()):
+        p.data, p.grad = q.detach().clone(), None
+    before = _params(agent.actor)
+    agent.learn(batch)
+    assert agent.num_actor_updates == 1
+    q1 = agent.critic.q1(obs, reference(obs)).mean()
+    dpg = torch.autograd.grad(q1, list(reference.parameters()))
+    assert sum(float(g.abs().sum()) for g in dpg) > 1e-4
+    lr = agent.config.actor_lr
+    for new, old, g in zip(_params(agent.actor), before, dpg):
+        torch.testing.assert_close(new - old, lr * g / (g.abs() + 1e-8), rtol=1e-3, atol=1e-9)
+    with torch.no_grad():
+        assert agent.critic.q1(obs, agent.actor(obs)).mean() > q1
+
+
 def test_policy_delay_one_updates_the_actor_every_time():
     agent = _filled_agent(policy_delay=1)
     actor0 = _params(agent.actor)
@@ -292,14 +323,22 @@ def test_resume_ends_with_the_same_steps_and_no_lost_rows(tmp_path):
 
     run = tmp_path / "run"
     train(fresh(), make, 400, run, eval_every=100, eval_episodes=1, progress=False, log_every=50, _stop_at=250)
-    out = train(fresh(), make, 400, run, eval_every=100, eval_episodes=1, progress=False, log_every=50, resume=True)
+    agent = fresh()
+    out = train(agent, make, 400, run, eval_every=100, eval_episodes=1, progress=False, log_every=50, resume=True)
     assert out["step"] == 400
     ev = pd.read_csv(run / "eval.csv")
     assert list(ev["step"]) == [100, 200, 300, 400]
+    # it continued from the checkpoint at 200: one (200-step) episode in this call, not the two of a restart;
+    # the agent's counters and buffer came back (an empty buffer would delay the updates by 50 steps)
+    assert len(out["returns"]) == 1
+    episodes = pd.read_csv(run / "progress.csv").dropna(subset=["episode_return"])
+    assert list(episodes["step"]) == [200, 400]
+    assert agent.num_steps == 400 and agent.num_updates == 400 - 50 + 1 and len(agent.buffer) == 400
 
 
 # ---- learning ------------------------------------------------------------------------------------
 @pytest.mark.slow
+@pytest.mark.timeout(600)  # ~30 s of CPU; a loaded machine may take several times that
 def test_short_pendulum_run_improves_the_evaluation_return():
     """8,000 steps (~25 s of CPU): Pendulum-v1 goes from ~-1,350 (untrained) to about -150 (measured on seeds 0-2:
     -158, -149, -148; at 6,000 steps seed 0 was still at -725, too close to call)."""
@@ -311,7 +350,7 @@ def test_short_pendulum_run_improves_the_evaluation_return():
     before = evaluate(agent, gym.make("Pendulum-v1"), 5)["eval_return_mean"]
     train(agent, lambda train: gym.make("Pendulum-v1"), 8_000, None, eval_every=0, progress=False, seed=0)
     after = evaluate(agent, gym.make("Pendulum-v1"), 5)["eval_return_mean"]
-    assert after > before + 500 and after > -600, (before, after)
+    assert after > before + 500 and after > -400, (before, after)
 
 
 def test_flat_parameters_receive_the_gradients_and_match_a_plain_adam_step():
