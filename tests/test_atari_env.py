@@ -76,6 +76,7 @@ def test_vector_env_and_names():
         make_atari("PongNoFrameskip-v4", train=True, frame_skip=3)
 
 
+@pytest.mark.filterwarnings("error")  # check_env only warns about most problems: each warning fails the test
 @pytest.mark.parametrize("train", [True, False])
 def test_gymnasium_check_env_and_seeding(train):
     from gymnasium.utils.env_checker import check_env

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -24,5 +25,10 @@ def test_update_flops_by_hand():
     assert _bench().update_flops(1, 1, hidden=2, batch=1, policy_delay=2) == pytest.approx(230)
 
 
-def test_matmul_rate_is_positive():
-    assert _bench().matmul_rate(n=32, repeats=5) > 0
+def test_matmul_rate_is_flop_per_cpu_second(monkeypatch):
+    """2 n^3 FLOP per product, ``repeats`` products, over the CPU seconds the timed loop took (a fake clock here:
+    10.0 s at the start, 12.5 s at the end)."""
+    bench = _bench()
+    clock = iter([10.0, 12.5])
+    monkeypatch.setattr(bench, "time", SimpleNamespace(process_time=lambda: next(clock)))
+    assert bench.matmul_rate(n=32, repeats=5) == pytest.approx(2 * 32**3 * 5 / 2.5)

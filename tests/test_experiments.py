@@ -25,6 +25,15 @@ def test_target_network_stops_tail_chasing():
         fitted_q_drift(data, "polyak")
 
 
+def last_evals(run_dir, last: int = 3) -> float:
+    """Mean of the last ``last`` evaluation returns in ``run_dir/eval.csv``, read here with the csv module."""
+    import csv
+
+    with (run_dir / "eval.csv").open(newline="") as f:
+        values = [float(r["eval_return_mean"]) for r in csv.DictReader(f)]
+    return float(np.mean(values[-last:]))
+
+
 def test_grid_caches_finished_runs(tmp_path):
     spec = RunSpec("tiny", "dqn", "CartPole-v1", 0, 300, {"learning_starts": 50}, eval_every=150, eval_episodes=1)
     runs = run_grid([spec], tmp_path, progress=False)
@@ -33,4 +42,11 @@ def test_grid_caches_finished_runs(tmp_path):
     run_grid([spec], tmp_path, progress=False)  # cached: not retrained
     assert (runs["tiny"][0] / "checkpoint.pt").stat().st_mtime == mtime
     mean, per_seed = final_metric(runs["tiny"])
-    assert len(per_seed) == 1 and mean == per_seed[0]
+    assert per_seed == pytest.approx([last_evals(runs["tiny"][0])]) and mean == per_seed[0]
+    # two seeds: the mean over seeds of each run's mean of its last evaluations, each read here from its eval.csv
+    other = RunSpec("tiny", "dqn", "CartPole-v1", 1, 300, {"learning_starts": 50}, eval_every=150, eval_episodes=1)
+    runs = run_grid([spec, other], tmp_path, progress=False)
+    mean, per_seed = final_metric(runs["tiny"])
+    expected = [last_evals(run_dir) for run_dir in runs["tiny"]]
+    assert len(set(expected)) == 2, expected  # two different runs, so a mean of one of them would not pass
+    assert per_seed == pytest.approx(expected) and mean == pytest.approx(np.mean(expected))

@@ -173,11 +173,11 @@ def test_provenance_defects_fail(project, defect):
         (fig / "03_frames.json").write_text(json.dumps(sidecar("03_ddpg_source_seeking", {})))
     elif defect == "required_figure_missing":
         (fig / "03_fig3_policy_loss.png").unlink()
-    if defect != "stale_readme":
-        try:
+    if defect == "bad_json":  # no README can be written from a file that is not JSON: it names the file
+        with pytest.raises(ValueError, match="03_curve.json: not valid JSON"):
             report.write_readme(project)
-        except ValueError:
-            pass
+    elif defect != "stale_readme":
+        report.write_readme(project)
     problems, notes = report.check(project)
     assert any(DEFECTS[defect] in p for p in problems), problems
     assert report.main(["check"]) == 1

@@ -77,7 +77,28 @@ def test_safety_filter_through_env_factory_and_held_out_success():
     assert isinstance(fused.env, ss.SafetyFilter) and not fused.env.geofence
     fused.close()
     base = ss.baseline_success(forests=2, env_kwargs={"safety_filter": True})
-    assert 0.0 <= base["filter_intervention_rate"] <= 1.0 and base["forests"] == 2
+    # the searcher steers round trunks with the filter's own avoidance and keeps off the fence: nothing to change
+    assert base["filter_intervention_rate"] == 0.0 and base["forests"] == 2
+    # a policy flying due east meets trunks and the fence: the rate is the fraction of its steps the filter
+    # changed, counted here step by step on the same held-out forests
+    east = np.array([1.0, 0.0, 0.0], np.float32)
+
+    class East:
+        def act(self, obs, explore=False):
+            return east
+
+    res = ss.held_out_success(East(), forests=2, env_kwargs={"safety_filter": True})
+    env = ss.env_factory("state", "shaped", safety_filter=True)(train=False)
+    changed = steps = 0
+    for i in range(2):
+        env.reset(seed=ss.HELD_OUT_SEED + i)
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(east)
+            changed, steps, done = changed + info["filtered_horizontal"], steps + 1, terminated or truncated
+    env.close()
+    assert 0 < changed < steps
+    assert res["filter_intervention_rate"] == pytest.approx(changed / steps)
 
 
 def test_safety_filter_refuses_what_it_cannot_filter():
@@ -105,7 +126,12 @@ def test_held_out_cached_measures_a_checkpoint_once_per_setting(tmp_path):
     run_dir = out["run_dir"]
     kw = dict(forests=1, env_kwargs={**ss.FIXED_ENV, "safety_filter": True})
     first = ss.held_out_cached(run_dir, **kw)
-    assert 0.0 <= first["filter_intervention_rate"] <= 1.0
+    # the cached numbers are the measurement of that checkpoint behind that filter, rate included
+    from seeklib.agents import load_agent
+
+    direct = ss.held_out_success(load_agent(tmp_path / "t_s0" / "best.pt", device="cpu"), **kw)
+    for key in ("success_rate", "mean_steps", "filter_intervention_rate", "filter_any_rate"):
+        assert first[key] == pytest.approx(direct[key]), key
     cache = tmp_path / "t_s0" / "heldout_env.json"
     assert len(json.loads(cache.read_text())) == 1
     again = ss.held_out_cached(run_dir, **kw)  # cached: the same numbers, no new entry

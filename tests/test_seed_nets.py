@@ -12,8 +12,16 @@ torch.set_num_threads(1)
 
 def test_flatten_size_of_the_airsim_frame_is_the_listings_2880():
     assert flatten_size((12, *AIRSIM_FRAME_HW)) == SEED_FLATTEN == 2880
-    # hand computation: 144 -> (146 // 3 = 48) -> (50 // 3 = 16) -> (16 // 3 = 5); 256 -> 86 -> 29 -> 9
-    assert 64 * 5 * 9 == 2880
+    # hand computation, stage by stage through the nets' own layers: conv 3x3 with padding 2 adds 2, pool 3 divides
+    # by 3: 144 -> (146 // 3 = 48) -> (50 // 3 = 16) -> (padding 1: 16 // 3 = 5); 256 -> 86 -> 29 -> 9; 64 x 5 x 9
+    torso = SeedActor((12, *AIRSIM_FRAME_HW)).torso
+    x = torch.zeros(1, 12, *AIRSIM_FRAME_HW)
+    shapes = []
+    for conv in (torso.conv1, torso.conv2, torso.conv3):
+        x = torso.pool(conv(x))
+        shapes.append(tuple(x.shape[1:]))
+    assert shapes == [(64, 48, 86), (128, 16, 29), (64, 5, 9)]
+    assert torso(torch.zeros(1, 12, *AIRSIM_FRAME_HW, dtype=torch.uint8)).shape == (1, 2880)
     assert flatten_size((12, 64, 64)) == 64 * 2 * 2
     assert flatten_size((3, 32, 32)) == 64
 

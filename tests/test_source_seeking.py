@@ -26,8 +26,9 @@ def env():
     e.close()
 
 
-def fly_to(env, target, speed=1.0, max_steps=1000):
-    """Fly straight at ``target`` (x, y, z) with a test-only oracle controller; return the last step."""
+def fly_to(env, target, speed=1.0, max_steps=1000, infos=None):
+    """Fly straight at ``target`` (x, y, z) with a test-only oracle controller; return the last step (and append
+    every step's ``info`` to ``infos`` if given)."""
     for _ in range(max_steps):
         pos = np.asarray(env._pos)
         delta = np.asarray(target, dtype=np.float64) - pos
@@ -35,12 +36,15 @@ def fly_to(env, target, speed=1.0, max_steps=1000):
         a[:2] = delta[:2] / max(np.linalg.norm(delta[:2]), 1e-9) * speed
         a[2] = np.clip(delta[2], -1, 1)
         out = env.step(a.astype(np.float32))
+        if infos is not None:
+            infos.append(out[4])
         if out[2] or out[3]:
             return out
     raise AssertionError("episode did not end")
 
 
 # ---- API ------------------------------------------------------------------------------------------
+@pytest.mark.filterwarnings("error")  # check_env only warns about most problems: each warning fails the test
 @pytest.mark.parametrize("obs_mode", ["state", "image"])
 def test_check_env(obs_mode):
     e = gym.make(ENV_ID, obs_mode=obs_mode, render_mode="rgb_array").unwrapped
@@ -213,16 +217,23 @@ def test_cosine_similarity():
 
 
 def test_reward_equations_hand_computed():
+    """Eq. 6 and 13-17 as the seed prints them (section 3.1 and 4), worked by hand for d = 30 m, d_start = 20 m,
+    d_max = 120 m (d / d_max = 1/4, d_start / d_max = 1/6), P = (1, 0, 0) and v = (2, 2, 0): |v| = 2 sqrt 2,
+    P . v = 2, so CosineSimilarity(P, v) = 2 / (1 * 2 sqrt 2) = 1 / sqrt 2, and d_max / (d + 100) = 12 / 13."""
     d, d_start, d_max = 30.0, 20.0, 120.0
     P, v = [1.0, 0.0, 0.0], [2.0, 2.0, 0.0]
-    assert R.reward_eq6(d, d_max) == pytest.approx(-0.25)
-    assert R.reward_explore(d_start, d_max) == pytest.approx(1 / 6)
-    assert R.reward_directional(P, v) == pytest.approx(0.7071067812)
-    assert R.reward_magnitude(v, d, d_max) == pytest.approx(-2.8284271247 * 120 / 130)
-    # eq. 16: -(0.25)^0.4 + 0.07/6 + 0.1 * 0.70711 * 0.25 = -0.574349177 + 0.011666667 + 0.017677670
-    assert R.reward_eq16(d, d_start, d_max, P, v) == pytest.approx(-0.545004840, abs=1e-8)
-    # eq. 17: -0.25 + 0.5 * 0.70711 - 1e-4 * 2.828427 * 120 / 130 = -0.25 + 0.353553391 - 0.000261086
-    assert R.reward_eq17(d, d_max, P, v) == pytest.approx(0.103292305, abs=1e-8)
+    cos, speed = 1 / math.sqrt(2), 2 * math.sqrt(2)
+    assert R.reward_eq6(d, d_max) == pytest.approx(-1 / 4, abs=1e-12)  # eq. 6: -(d / d_max)
+    assert R.reward_explore(d_start, d_max) == pytest.approx(1 / 6, abs=1e-12)  # eq. 13: d_start / d_max
+    assert R.reward_directional(P, v) == pytest.approx(cos, abs=1e-12)  # eq. 14
+    assert R.reward_magnitude(v, d, d_max) == pytest.approx(-speed * 12 / 13, abs=1e-12)  # eq. 15: -|v| d_max/(d+100)
+    # eq. 16: -(d/d_max)^0.4 + 0.07 (d_start/d_max) + 0.1 cos(P, v) (d/d_max); (1/4)^0.4 = 2^-0.8
+    assert R.reward_eq16(d, d_start, d_max, P, v) == pytest.approx(-(2**-0.8) + 0.07 / 6 + 0.1 * cos / 4, abs=1e-12)
+    # eq. 17: -(d/d_max) + 0.5 cos(P, v) - 1e-4 |v| (d_max / (d + 100))
+    assert R.reward_eq17(d, d_max, P, v) == pytest.approx(-1 / 4 + 0.5 * cos - 1e-4 * speed * 12 / 13, abs=1e-12)
+    # flying away from the source (v = -P, cos = -1) at 1 m/s from the start itself (d_start = 0)
+    assert R.reward_eq16(d, 0.0, d_max, P, [-1.0, 0, 0]) == pytest.approx(-(2**-0.8) - 0.1 / 4, abs=1e-12)
+    assert R.reward_eq17(d, d_max, P, [-1.0, 0, 0]) == pytest.approx(-1 / 4 - 0.5 - 1e-4 * 12 / 13, abs=1e-12)
 
 
 def test_shaped_reward_hand_computed():
@@ -252,30 +263,54 @@ def test_shaping_telescopes():
         assert total == pytest.approx(-sh.potential(ds[0], 120.0))
 
 
+def seed_reward(name: str, d: float, d_start: float, d_max: float, P, v) -> float:
+    """Eq. 6, 16 and 17 as printed in the seed (``003_17e5386167380c6e.txt``), written here from its text alone."""
+    P, v = np.asarray(P, np.float64), np.asarray(v, np.float64)
+    speed = float(np.sqrt(v @ v))
+    cos = float(P @ v / (np.sqrt(P @ P) * speed)) if speed > 0 else 0.0  # CosineSimilarity(P, v)
+    if name == "eq6":
+        return -(d / d_max)
+    if name == "eq16":
+        return -((d / d_max) ** 0.4) + 0.07 * (d_start / d_max) + 0.1 * cos * (d / d_max)
+    return -(d / d_max) + 0.5 * cos - 1e-4 * speed * (d_max / (d + 100))  # eq. 17
+
+
 @pytest.mark.parametrize("reward", ["eq6", "eq16", "eq17", "shaped"])
 def test_env_reward_matches_equations(reward):
+    """Each step's reward from the drone's position, the source, the start and the commanded velocity, by the seed's
+    equations (``shaped``: seeklib's own, ``-0.01 + gamma Phi(s') - Phi(s)``, ``Phi = -10 d / d_max``)."""
     e = SourceSeekingEnv(reward=reward)
     _, info = e.reset(seed=7)
     start = info["position"].copy()
-    source = e.forest.source
+    source = np.asarray(e.forest.source, np.float64)
+    half, ceiling = e.forest_size / 2, e.ceiling
+    # d_max: the farthest point of the flight volume from the source is one of its 8 corners
+    corners = [np.array([sx * half, sy * half, z]) for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, ceiling)]
+    d_max = max(float(np.linalg.norm(c - source)) for c in corners)
+    assert info["d_max"] == pytest.approx(d_max)
+    pos_prev = start
     for a in np.random.default_rng(1).uniform(-1, 1, size=(10, 3)).astype(np.float32):
-        d_prev = info["distance"]
         _, r, te, tr, info = e.step(a)
-        d, d_max, pos = info["distance"], info["d_max"], info["position"]
+        pos = np.asarray(info["position"], np.float64)
         applied = a.astype(np.float64)
         applied[:2] /= max(1.0, float(np.hypot(*applied[:2])))  # the env caps the horizontal command
-        v = applied * np.array([4.0, 4.0, 1.0])
+        v = applied * np.array([4.0, 4.0, 1.0])  # the commanded ("predicted") velocity, m/s
         P = source - pos
-        assert d == pytest.approx(np.linalg.norm(P))
-        assert info["distance_start"] == pytest.approx(np.linalg.norm(pos - start))
-        expected = {
-            "eq6": R.reward_eq6(d, d_max),
-            "eq16": R.reward_eq16(d, info["distance_start"], d_max, P, v),
-            "eq17": R.reward_eq17(d, d_max, P, v),
-            "shaped": R.ShapedReward()(d_prev, d, d_max, info["is_success"], info["collision"], te)[0],
-        }[reward]
+        d, d_start = float(np.linalg.norm(P)), float(np.linalg.norm(pos - start))
+        assert info["distance"] == pytest.approx(d) and info["distance_start"] == pytest.approx(d_start)
+        if reward == "shaped":
+            assert not (info["is_success"] or info["collision"] or te)  # the task term is the time cost only
+            phi = lambda dist: -10.0 * dist / d_max  # noqa: E731
+            expected = -0.01 + 0.99 * phi(d) - phi(float(np.linalg.norm(source - pos_prev)))
+        else:
+            expected = seed_reward(reward, d, d_start, d_max, P, v)
         assert r == pytest.approx(expected, rel=1e-9, abs=1e-12)
-        assert info["reward_terms"][reward] == pytest.approx(r)
+        # the terms the env reports, by the seed's eq. 13-15
+        terms = info["reward_terms"]
+        assert terms["explore"] == pytest.approx(d_start / d_max)
+        assert terms["directional"] == pytest.approx(float(P @ v / (np.linalg.norm(P) * np.linalg.norm(v))))
+        assert terms["magnitude"] == pytest.approx(-float(np.linalg.norm(v)) * d_max / (d + 100))
+        pos_prev = pos
         if te or tr:
             break
     e.close()
@@ -304,11 +339,15 @@ def test_collision_with_trunk(env):
     env.reset(seed=3)
     f = env.forest
     k = int(np.argmin(np.linalg.norm(f.trunk_xy - f.start[:2], axis=1)))
-    obs, r, te, tr, info = fly_to(env, [*f.trunk_xy[k], 2.0])
+    infos = []
+    obs, r, te, tr, info = fly_to(env, [*f.trunk_xy[k], 2.0], infos=infos)
     assert te and not tr and info["collision"] and not info["is_success"]
     gap = np.linalg.norm(info["position"][:2] - f.trunk_xy[k]) - f.trunk_radius[k]
     assert gap < 0.3  # the drone's sphere touches the trunk
-    assert r == pytest.approx(info["reward_terms"]["shaped"]) and info["reward_terms"]["task"] < -9
+    # the shaped reward of a crash, by hand: -10 (crash) - 0.01 (time), and the shaping of a terminal step,
+    # gamma * 0 - Phi(s) = 10 d_prev / d_max (Phi is 0 at the absorbing terminal state)
+    d_prev = infos[-2]["distance"] if len(infos) > 1 else env.d_initial
+    assert r == pytest.approx(-10.01 + 10.0 * d_prev / info["d_max"], abs=1e-9)
 
 
 def test_collision_with_ground(env):
