@@ -172,6 +172,7 @@ def test_course_runner_gives_the_kernel_the_inline_backend():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3900)  # every lesson through the course runner, about 4 minutes on a quiet machine
 @needs_book
 def test_book_of_the_smoke_course():
     """CI's book: every lesson executed in smoke by the course runner (unless a current executed copy is

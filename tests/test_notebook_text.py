@@ -45,9 +45,11 @@ def test_every_lesson_has_a_launch_badge_in_the_readme():
     assert course.main(["hosted", "--check"]) == 0
 
 
-def run_hosted_cell(monkeypatch, seeklib_present: bool, url: str | None = None) -> list[list[str]]:
-    """Execute the hosted-install cell with pip replaced by a recorder; returns the commands it would run."""
+def run_hosted_cell(monkeypatch, seeklib_present: bool, url: str | None = None) -> tuple[list[list[str]], dict]:
+    """Execute the hosted-install cell with pip replaced by a recorder; returns the commands it would run and
+    the environment it left (``os.environ`` itself is put back as it was, so nothing leaks into other tests)."""
     import importlib.util
+    import os
     import subprocess
 
     calls: list[list[str]] = []
@@ -62,23 +64,30 @@ def run_hosted_cell(monkeypatch, seeklib_present: bool, url: str | None = None) 
     monkeypatch.delenv("SEEKLIB_ROOT", raising=False)
     if url is not None:
         monkeypatch.setenv("SEEKLIB_GIT_URL", url)
-    exec(compile(course.hosted_cell_source(), "hosted-install", "exec"), {})
-    return calls
+    before = dict(os.environ)
+    try:
+        exec(compile(course.hosted_cell_source(), "hosted-install", "exec"), {})
+        after = dict(os.environ)
+    finally:
+        os.environ.clear()
+        os.environ.update(before)
+    return calls, after
 
 
 def test_hosted_cell_does_nothing_where_seeklib_is_installed(monkeypatch):
-    assert run_hosted_cell(monkeypatch, seeklib_present=True) == []
+    calls, env = run_hosted_cell(monkeypatch, seeklib_present=True)
+    assert calls == [] and "SEEKLIB_ROOT" not in env
 
 
 def test_hosted_cell_installs_from_the_repository(monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
-    calls = run_hosted_cell(monkeypatch, seeklib_present=False, url="git+https://example.org/someone/seeklib")
+    calls, env = run_hosted_cell(monkeypatch, seeklib_present=False, url="git+https://example.org/someone/seeklib")
     assert len(calls) == 1 and calls[0][-1] == "seeklib @ git+https://example.org/someone/seeklib"
     assert calls[0][1:5] == ["-m", "pip", "install", "-q"]
+    assert env["SEEKLIB_ROOT"] == str(tmp_path)  # figures and runs beside the notebook
     import os
 
-    assert os.environ["SEEKLIB_ROOT"] == str(tmp_path)  # figures and runs beside the notebook
-    monkeypatch.delenv("SEEKLIB_ROOT")
+    assert "SEEKLIB_ROOT" not in os.environ  # and nothing leaks into the tests that follow
 
 
 def test_hosted_cell_with_the_placeholder_says_what_to_set(monkeypatch):
