@@ -114,3 +114,24 @@ def space_from_dict(d: dict[str, Any]) -> gym.Space:
     if kind == "Dict":
         return gym.spaces.Dict({k: space_from_dict(v) for k, v in d["spaces"].items()})
     raise CheckpointError(f"unknown space type {kind!r} in checkpoint; valid: Box, Discrete, Dict")
+
+
+def rng_state(rng: np.random.Generator) -> dict:
+    """A PCG64 generator's state as plain data (big integers as strings), for ``weights_only`` checkpoints."""
+    s = rng.bit_generator.state
+    return {
+        "state": str(s["state"]["state"]),
+        "inc": str(s["state"]["inc"]),
+        "has_uint32": int(s["has_uint32"]),
+        "uinteger": int(s["uinteger"]),
+    }
+
+
+def set_rng_state(rng: np.random.Generator, d: dict) -> None:
+    """Restore a state written by ``rng_state``."""
+    rng.bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {"state": int(d["state"]), "inc": int(d["inc"])},
+        "has_uint32": int(d["has_uint32"]),
+        "uinteger": int(d["uinteger"]),
+    }

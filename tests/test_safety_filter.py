@@ -70,11 +70,13 @@ def test_safety_filter_through_env_factory_and_held_out_success():
     """``safety_filter=True`` wraps the raw env (before the feature wrappers) and reports how often it acted."""
     make = ss.env_factory("state", "shaped", safety_filter=True, **ss.FIXED_ENV)
     env = make(train=False)
-    assert isinstance(env, ss.GradientFeature) and isinstance(env.env, ss.SafetyFilter)
+    grad = ss._find_wrapper(env, ss.GradientFeature)
+    assert grad is not None and isinstance(grad.env, ss.SafetyFilter)  # the filter sits below the feature
     assert env.observation_space.shape == (39 + 3,)
     env.close()
     fused = ss.env_factory("image", "shaped", safety_filter={"geofence": False}, **ss.FUSION_ENV)(train=False)
-    assert isinstance(fused.env, ss.SafetyFilter) and not fused.env.geofence
+    shield = ss._find_wrapper(fused, ss.SafetyFilter)
+    assert shield is not None and not shield.geofence
     fused.close()
     base = ss.baseline_success(forests=2, env_kwargs={"safety_filter": True})
     # the searcher steers round trunks with the filter's own avoidance and keeps off the fence: nothing to change
@@ -155,7 +157,8 @@ def test_position_feature_appends_the_gps_fix_in_units_of_the_half_side():
     np.testing.assert_allclose(obs[-2:], np.asarray(info["position"][:2]) / 50.0, rtol=1e-6)
     obs, *_, info = env.step(np.array([1.0, 0.0, 0.0], np.float32))
     np.testing.assert_allclose(obs[-2:], np.asarray(info["position"][:2]) / 50.0, rtol=1e-6)
-    np.testing.assert_allclose(obs[:-2], env.env.observation(env.unwrapped._obs()), rtol=1e-6)  # the rest unchanged
+    gps = ss._find_wrapper(env, ss.PositionFeature)
+    np.testing.assert_allclose(obs[:-2], gps.env.observation(env.unwrapped._obs()), rtol=1e-6)  # the rest unchanged
     env.close()
     fused = ss.env_factory("image", "shaped", **ss.GPS_FUSION_ENV)(train=False)
     assert fused.observation_space.shape == (23 + 16 + 3 + 64 + 2,)

@@ -5,30 +5,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-import numpy as np
-
-from seeklib.checkpoint import space_from_dict, space_to_dict
-
-
-def rng_state(rng: np.random.Generator) -> dict:
-    """A PCG64 generator's state as plain data (big integers as strings), for ``weights_only`` checkpoints."""
-    s = rng.bit_generator.state
-    return {
-        "state": str(s["state"]["state"]),
-        "inc": str(s["state"]["inc"]),
-        "has_uint32": int(s["has_uint32"]),
-        "uinteger": int(s["uinteger"]),
-    }
-
-
-def set_rng_state(rng: np.random.Generator, d: dict) -> None:
-    """Restore a state written by ``rng_state``."""
-    rng.bit_generator.state = {
-        "bit_generator": "PCG64",
-        "state": {"state": int(d["state"]), "inc": int(d["inc"])},
-        "has_uint32": int(d["has_uint32"]),
-        "uinteger": int(d["uinteger"]),
-    }
+from seeklib.checkpoint import rng_state, set_rng_state, space_from_dict, space_to_dict  # noqa: F401 (re-exported)
 
 
 def config_from_overrides(config_cls, overrides: dict[str, Any]):

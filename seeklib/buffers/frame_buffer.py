@@ -221,7 +221,7 @@ class FrameReplayBuffer:
         Arrays become tensors that share the numpy memory (``torch.save`` writes them; no copy is made),
         so the dict loads with ``torch.load(weights_only=True)``. 100k slots are about 0.7 GB.
         """
-        from seeklib.agents.base import rng_state
+        from seeklib.checkpoint import rng_state
 
         last = np.zeros((self.n_envs, STACK, *self.frame_shape), np.uint8)
         has_last = np.zeros(self.n_envs, bool)
@@ -247,7 +247,7 @@ class FrameReplayBuffer:
 
     def load_state_dict(self, state: dict) -> None:
         """Restore ``state_dict()``; the buffer must have been built with the same shape."""
-        from seeklib.agents.base import set_rng_state
+        from seeklib.checkpoint import set_rng_state
 
         if state["shape"] != self._shape():
             diff = sorted(k for k in self._shape() if state["shape"].get(k) != self._shape()[k])

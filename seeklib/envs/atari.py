@@ -38,7 +38,7 @@ FIRE_ACTION_VALUE = 1  # ale_py.Action.FIRE
 
 def atari_game(env_id: str) -> tuple[str, float]:
     """The ROM name and sticky-action probability of an ALE id (``PongNoFrameskip-v4`` -> ``("pong", 0.0)``)."""
-    from seeklib.envs import check_env_id
+    from seeklib.envs.registry import check_env_id
 
     check_env_id(env_id)
     spec = gym.spec(env_id)

@@ -215,7 +215,7 @@ def evaluate_policy(
     """
     own = env is None
     if own:
-        from seeklib.envs import register_envs
+        from seeklib.envs.registry import register_envs
 
         register_envs()
         env = gym.make("seeklib/SourceSeeking-v0", obs_mode="state", **(env_kwargs or {}))

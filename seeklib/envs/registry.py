@@ -1,0 +1,42 @@
+"""The environment ids seeklib knows: registration, lookup with clear errors, and which ids are Atari."""
+
+from __future__ import annotations
+
+import difflib
+
+import gymnasium as gym
+
+SOURCE_SEEKING_ID = "seeklib/SourceSeeking-v0"
+
+
+def register_envs() -> None:
+    """Register ``seeklib/SourceSeeking-v0`` (idempotent) and the ALE's environments."""
+    if SOURCE_SEEKING_ID not in gym.registry:
+        # the entry point builds lesson 04's wrappers too, so every setting a lesson trains is a gymnasium.make
+        gym.register(id=SOURCE_SEEKING_ID, entry_point="seeklib.envs.wrappers:make_source_seeking")
+    try:
+        import ale_py
+
+        gym.register_envs(ale_py)
+    except ImportError:  # pragma: no cover - ale-py is a hard dependency, but keep import cheap
+        pass
+
+
+def is_atari(env_id: str) -> bool:
+    """True for ALE ids (``PongNoFrameskip-v4``, ``ALE/Pong-v5``, ...)."""
+    register_envs()
+    spec = gym.registry.get(env_id)
+    return spec is not None and "ale_py" in str(spec.entry_point)
+
+
+def check_env_id(env_id: str) -> str:
+    """Return ``env_id`` if gymnasium knows it, else raise ``ValueError`` with close matches."""
+    register_envs()
+    if env_id in gym.registry:
+        return env_id
+    close = difflib.get_close_matches(env_id, list(gym.registry), n=5, cutoff=0.5)
+    hint = f" Did you mean: {', '.join(close)}?" if close else ""
+    raise ValueError(
+        f"unknown environment {env_id!r}.{hint} Valid: {SOURCE_SEEKING_ID}, any ALE id such as "
+        "PongNoFrameskip-v4 or BreakoutNoFrameskip-v4, or any gymnasium id such as Hopper-v5, CartPole-v1"
+    )

@@ -1,0 +1,67 @@
+"""Every setting lesson 04 trains is one ``gymnasium.make`` call, and passes the env checkers of gymnasium and SB3."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import seeklib  # noqa: F401  (registers seeklib/SourceSeeking-v0)
+from seeklib.envs import SOURCE_SEEKING_ID
+from seeklib.envs.wrappers import CameraVector, GradientFeature, PositionFeature, SafetyFilter
+from seeklib.experiments import source_seeking as ss
+
+BEST_SETTINGS = {
+    "state + gradient feature": ("state", ss.FIXED_ENV, [GradientFeature]),
+    "camera + range finders": ("image", ss.FUSION_ENV, [CameraVector]),
+    "camera + range finders behind the filter": ("image", ss.FILTERED_FUSION_ENV, [CameraVector, SafetyFilter]),
+    "camera + range finders + GPS": ("image", ss.GPS_FUSION_ENV, [CameraVector, PositionFeature]),
+}
+
+
+def _chain(env):
+    out = []
+    while isinstance(env, gym.Wrapper):
+        out.append(type(env))
+        env = env.env
+    return out
+
+
+@pytest.mark.parametrize("name", list(BEST_SETTINGS))
+def test_gymnasium_make_builds_lesson_04_settings(name):
+    obs_mode, kwargs, wrappers = BEST_SETTINGS[name]
+    env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, **kwargs)
+    chain = _chain(env)
+    for w in wrappers:
+        assert w in chain, f"{name}: {w.__name__} missing from {chain}"
+    # the same observations as the lessons' own factory, step for step
+    twin = ss.env_factory(obs_mode, "shaped", **kwargs)(train=False)
+    a, _ = env.reset(seed=5)
+    b, _ = twin.reset(seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        act = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        np.testing.assert_array_equal(a, b)
+        a, *_ = env.step(act)
+        b, *_ = twin.step(act)
+    env.close()
+    twin.close()
+
+
+@pytest.mark.parametrize("name", ["state + gradient feature", "camera + range finders behind the filter"])
+def test_stable_baselines3_check_env_passes(name):
+    from stable_baselines3.common.env_checker import check_env
+
+    obs_mode, kwargs, _ = BEST_SETTINGS[name]
+    env = gym.make(SOURCE_SEEKING_ID, obs_mode=obs_mode, **kwargs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a warning from the checker is a failure here
+        check_env(env, warn=True, skip_render_check=True)
+    env.close()
+
+
+def test_unknown_wrapper_option_fails_clearly():
+    with pytest.raises(TypeError):
+        gym.make(SOURCE_SEEKING_ID, grad_featur=True)
