@@ -159,6 +159,7 @@ def test_train_run_keeps_its_own_training_time(tmp_path):
     assert json.loads((run_dir / "train_time.json").read_text())["steps"] == 150
 
 
+@pytest.mark.timeout(600)  # 100 held-out forests with the camera: 93 s beside two trainings
 @pytest.mark.parametrize("name", ["04_best_policy", "04_best_overall_policy"])
 def test_committed_best_policy_reproduces_its_success_rate(name):
     """Lesson 04's best state-mode policy and its best policy of all settings (``figures/<name>.pt``, written by

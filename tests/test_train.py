@@ -85,6 +85,7 @@ def test_corrupt_and_code_checkpoints_fail_clearly(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(600)  # 8,000 steps: 76 s beside two trainings; more on a busier machine
 def test_dqn_learns_cartpole_a_bit(tmp_path):
     torch.manual_seed(0)
     a = agent(seed=0, learning_starts=500, eps_decay_steps=4_000, target_period=200)
