@@ -87,7 +87,7 @@ def seeklib_loop(
     env_id: str, steps: int, warmup: int, num_envs: int, train_freq: int, seed: int = 0
 ) -> tuple[float, float, int, object]:
     """``train_d3qn`` itself after ``warmup``: steps per wall second, per CPU second, updates taken, the agent."""
-    from seeklib.agents.d3qn import train_d3qn
+    from seeklib.train_atari import train_d3qn
 
     common = dict(
         num_envs=num_envs,
@@ -111,7 +111,7 @@ def seeklib_loop(
 
 def evaluation_seconds(agent, env_id: str, episodes: int = 10) -> float:
     """CPU seconds of one evaluation of ``episodes`` full games (the report evaluates every 50k agent steps)."""
-    from seeklib.agents.d3qn import evaluate_atari
+    from seeklib.train_atari import evaluate_atari
 
     c0 = time.process_time()
     evaluate_atari(agent, env_id, episodes, epsilon=0.001)

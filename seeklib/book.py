@@ -280,7 +280,12 @@ def build_book(
     return book
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, run_course=None) -> int:
+    """The ``book`` command; ``run_course(profile, build_dir=..., ...)`` executes the lessons for ``--run``.
+
+    ``seeklib.course`` passes its own ``run_course`` in: the book sits below the course runner and imports
+    nothing from it.
+    """
     parser = argparse.ArgumentParser(
         prog="python -m seeklib.course book",
         description="Build the HTML book of the course from the executed notebooks of a profile "
@@ -300,15 +305,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     ran_ok = True
     if args.run:
-        from seeklib import course
-
         try:
             check_profile(args.profile)
         except ValueError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         kwargs = {"notebooks_dir": args.notebooks} if args.notebooks else {}
-        results = course.run_course(args.profile, build_dir=args.build_dir, **kwargs)
+        if run_course is None:
+            print("error: --run executes the lessons: use python -m seeklib.course book --run", file=sys.stderr)
+            return 2
+        results = run_course(args.profile, build_dir=args.build_dir, **kwargs)
         ran_ok = all(r.ok for r in results)
     try:
         book = build_book(args.profile, args.build_dir, args.notebooks, partial=args.partial)

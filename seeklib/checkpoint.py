@@ -52,6 +52,8 @@ def save_run_checkpoint(
     replay file, which is deleted only once the new checkpoint is in place.
     """
     run_dir = Path(run_dir)
+    for stale in [*run_dir.glob(".checkpoint.pt.*.tmp"), *run_dir.glob(f".{REPLAY_PREFIX}*.tmp")]:
+        stale.unlink(missing_ok=True)  # left by a process killed mid-write (a replay one can be 0.7 GB)
     replay_name = None
     if replay_state is not None:
         replay_name = f"{REPLAY_PREFIX}{int(train_state['step']):010d}.pt"

@@ -473,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["book"]:
         from seeklib import book
 
-        return book.main(argv[1:])
+        return book.main(argv[1:], run_course=run_course)
     if argv[:1] == ["hosted"]:
         return hosted_main(argv[1:])
     parser = argparse.ArgumentParser(

@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     probe.close()
     total_steps = args.total_steps or getattr(agent.config, "total_steps", None) or 1_000_000
     if algo == "d3qn":  # vectorised ALE loop of its own (several games stepped together in C++)
-        from seeklib.agents.d3qn import train_d3qn
+        from seeklib.train_atari import train_d3qn
 
         if not is_atari(args.env_name):
             parser.error(f"d3qn trains on ALE games only, got {args.env_name!r}; use --algo dqn for it")
@@ -170,4 +170,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # the loop wrote its checkpoint first
+        sys.exit(130)

@@ -96,6 +96,18 @@ def provenance() -> dict[str, Any]:
     }
 
 
+def spec_hash(spec: dict[str, Any], length: int = 10) -> str:
+    """A short hex digest of a run's full spec (canonical JSON): two specs share it only if every part is equal.
+
+    Lessons name run directories ``<name>-<hash>``, so changing any setting of a run (its agent config, env,
+    seed, reward, selection rule, the algorithm's ``version``) trains a new run instead of reusing an old one.
+    """
+    import hashlib
+
+    text = json.dumps(spec, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:length]
+
+
 def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     if not isinstance(d, dict):
         return {prefix: d}

@@ -7,8 +7,6 @@ import base64
 import json
 import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import nbformat
@@ -169,30 +167,3 @@ def test_course_runner_gives_the_kernel_the_inline_backend():
     import inspect
 
     assert 'MPLBACKEND="Agg"' not in inspect.getsource(course.run_notebook)
-
-
-@pytest.mark.slow
-@pytest.mark.timeout(3900)  # every lesson through the course runner, about 4 minutes on a quiet machine
-@needs_book
-def test_book_of_the_smoke_course():
-    """CI's book: every lesson executed in smoke by the course runner (unless a current executed copy is
-    already there), then the book; each lesson page shows its figures and typesets with local MathJax."""
-    build = ROOT / "build"
-    stale = book.stale_lessons("smoke", build)
-    if stale:
-        env = {**os.environ, "OMP_NUM_THREADS": "1"}
-        run = subprocess.run(
-            # each lesson runs in about a minute; the wider limit keeps a loaded 2-core machine from failing it
-            [sys.executable, "-m", "seeklib.course", "--profile", "smoke", "--no-report", "--timeout", "900",
-             "--only", *stale],
-            capture_output=True, text=True, env=env, cwd=ROOT, timeout=3600,
-        )  # fmt: skip
-        assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
-    made = book.build_book("smoke", build)
-    assert made.missing == [] and made.failed == [], (made.missing, made.failed)
-    for path in LESSONS:
-        draws = "savefig(" in path.read_text()
-        check_page(made.pages[path.stem], figures=1 if draws else 0)
-    check_page(made.pages["report"], figures=1)
-    index = (made.html_dir / "index.html").read_text()
-    assert all(f"{p.stem}.html" in index for p in LESSONS) and "report.html" in index

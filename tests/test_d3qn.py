@@ -14,10 +14,10 @@ from seeklib.agents.d3qn import (
     D3QNConfig,
     double_dqn_targets,
     epsilon_at,
-    train_d3qn,
     weighted_huber,
 )
 from seeklib.nets.atari import DuelingQNetwork, dueling_aggregate
+from seeklib.train_atari import train_d3qn
 
 OBS = gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
 

@@ -1,6 +1,8 @@
 """DDPG through seeklib.train: it learns an easy task, resumes from a checkpoint, loads with load_agent;
 the source-seeking experiment helpers (visit frame, gradient feature, visitation maps)."""
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -134,7 +136,7 @@ def test_run_variant_keeps_the_best_validation_snapshot(tmp_path):
               select_forests=1)  # fmt: skip
     out = ss.run_variant("t", cfg, **kw)
     assert [row[0] for row in out["selection"]] == [80, 160]
-    assert load_agent(tmp_path / "t_s0" / "best.pt", device="cpu").algo == "ddpg"
+    assert load_agent(Path(out["run_dir"]) / "best.pt", device="cpu").algo == "ddpg"
     again = ss.run_variant("t", cfg, **kw)  # finished: nothing retrained, the cached measurement comes back
     assert again["selection"] == out["selection"]
     for key in ("success_rate", "eval_return_mean", "mean_steps"):

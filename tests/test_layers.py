@@ -17,7 +17,7 @@ FORBIDDEN = {
     "seeklib.envs": ("seeklib.agents", "seeklib.experiments", "seeklib.train", "seeklib.course", "seeklib.report"),
     "seeklib.buffers": ("seeklib.agents", "seeklib.experiments", "seeklib.train", "seeklib.envs"),
     "seeklib.nets": ("seeklib.agents", "seeklib.experiments", "seeklib.train", "seeklib.envs", "seeklib.buffers"),
-    "seeklib.agents": ("seeklib.experiments", "seeklib.course", "seeklib.report"),
+    "seeklib.agents": ("seeklib.train", "seeklib.experiments", "seeklib.course", "seeklib.report", "seeklib.run"),
     "seeklib.train": ("seeklib.experiments", "seeklib.course", "seeklib.report"),
 }
 

@@ -172,7 +172,7 @@ def test_dqn_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path):
                 eval_episodes=2, seed=0, resume=True, checkpoint_every=every, progress=False,
                 extra_config={"env_name": "CartPole-v1", "env_kwargs": {}})  # fmt: skip
 
-    episodes = _check_progress(run / "progress.csv", LOSS_FIELDS["dqn"], [1_000, 2_000])
+    episodes = _check_progress(run / "progress.csv", LOSS_FIELDS["dqn"], [1_000, 2_000, 2_500])  # + the last window
     _, evals = _rows(run / "eval.csv")
     assert [int(r["step"]) for r in evals] == list(range(every, total + 1, every))
     assert all(r["eval_return_mean"] != "" and r["eval_return_std"] != "" for r in evals)
@@ -194,7 +194,8 @@ def test_dqn_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path):
 def test_d3qn_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path):
     import json
 
-    from seeklib.agents.d3qn import D3QNConfig, train_d3qn
+    from seeklib.agents.d3qn import D3QNConfig
+    from seeklib.train_atari import train_d3qn
 
     env_id, total, every, n_envs, train_freq = "BreakoutNoFrameskip-v4", 1_800, 200, 2, 8
     overrides = dict(learning_starts=200, buffer_size=1_000, num_envs=n_envs, batch_size=8, hidden=32)

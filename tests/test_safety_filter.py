@@ -4,6 +4,8 @@ Hand-computed values with the defaults ``safe_distance`` 4 m, ``stop_distance`` 
 ``border_margin`` 2 m, ``floor`` 1 m, on a 100 m forest (border at +-50 m), max speeds 4 and 1 m/s, ceiling 5 m.
 """
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -131,10 +133,10 @@ def test_held_out_cached_measures_a_checkpoint_once_per_setting(tmp_path):
     # the cached numbers are the measurement of that checkpoint behind that filter, rate included
     from seeklib.agents import load_agent
 
-    direct = ss.held_out_success(load_agent(tmp_path / "t_s0" / "best.pt", device="cpu"), **kw)
+    direct = ss.held_out_success(load_agent(Path(run_dir) / "best.pt", device="cpu"), **kw)
     for key in ("success_rate", "mean_steps", "filter_intervention_rate", "filter_any_rate"):
         assert first[key] == pytest.approx(direct[key]), key
-    cache = tmp_path / "t_s0" / "heldout_env.json"
+    cache = Path(run_dir) / "heldout_env.json"
     assert len(json.loads(cache.read_text())) == 1
     again = ss.held_out_cached(run_dir, **kw)  # cached: the same numbers, no new entry
     assert {k: again[k] for k in ("success_rate", "mean_steps", "wall_time_s")} == {
@@ -143,9 +145,9 @@ def test_held_out_cached_measures_a_checkpoint_once_per_setting(tmp_path):
     assert len(json.loads(cache.read_text())) == 1
     ss.held_out_cached(run_dir, forests=1, env_kwargs=ss.FIXED_ENV)  # another setting: a new entry
     assert len(json.loads(cache.read_text())) == 2
-    ckpt = load_checkpoint(tmp_path / "t_s0" / "best.pt")
+    ckpt = load_checkpoint(Path(run_dir) / "best.pt")
     ckpt["train"] = {"step": 1}  # a different checkpoint file: measured again
-    save_checkpoint(tmp_path / "t_s0" / "best.pt", ckpt)
+    save_checkpoint(Path(run_dir) / "best.pt", ckpt)
     ss.held_out_cached(run_dir, **kw)
     assert len(json.loads(cache.read_text())) == 3
 

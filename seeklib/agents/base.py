@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import numpy as np
+
 from seeklib.checkpoint import rng_state, set_rng_state, space_from_dict, space_to_dict  # noqa: F401 (re-exported)
 
 
@@ -17,6 +19,36 @@ def config_from_overrides(config_cls, overrides: dict[str, Any]):
             f"unknown {config_cls.__name__} field(s) {', '.join(unknown)}; valid fields: {', '.join(sorted(valid))}"
         )
     return config_cls(**overrides)
+
+
+def batch_item(batch, i: int):
+    """Item ``i`` of a batch of observations (an array, or a dict of arrays for a Dict space)."""
+    if isinstance(batch, dict):
+        return {k: v[i] for k, v in batch.items()}
+    return batch[i]
+
+
+class BatchActing:
+    """``act_batch`` / ``observe_batch`` (what ``seeklib.train.train`` calls) from one-step ``act`` / ``observe``.
+
+    Item ``i`` of a batch is handed to ``act`` / ``observe`` in order, so one environment gives exactly the calls,
+    and the random numbers, of a loop over a single env. Agents with a faster batched path (D3QN) define their own.
+    """
+
+    def act_batch(self, obs, explore: bool = True) -> np.ndarray:
+        n = len(next(iter(obs.values()))) if isinstance(obs, dict) else len(obs)
+        return np.stack([np.asarray(self.act(batch_item(obs, i), explore=explore)) for i in range(n)])
+
+    def observe_batch(self, obs, actions, rewards, next_obs, terminated, truncated) -> None:
+        for i in range(len(actions)):
+            self.observe(
+                batch_item(obs, i),
+                actions[i],
+                float(rewards[i]),
+                batch_item(next_obs, i),
+                bool(terminated[i]),
+                bool(truncated[i]),
+            )
 
 
 class CheckpointMixin:

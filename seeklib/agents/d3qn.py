@@ -16,30 +16,24 @@ linear decrease to the floor 0.1), selectable by ``eps_schedule``.
 Speed: bf16 autocast + channels-last convolutions where the hardware has native bf16 (``precision="auto"``:
 a GPU, or a CPU with AVX-512-BF16 / AMX; on an AVX2-only CPU bf16 is emulated and ~5x *slower*, so "auto"
 stays in fp32 there), a frame buffer that stores each frame once and
-samples with a vectorised sum tree, and ``train_d3qn`` -- a training loop over ale-py's C++ vector env that
-acts for ``num_envs`` games with one batched forward pass.
+samples with a vectorised sum tree, and ``act_batch`` -- one batched forward pass that acts for ``num_envs``
+games (the loop that steps them is ``seeklib.train_atari.train_d3qn``).
 """
 
 from __future__ import annotations
 
 import copy
-import dataclasses
-import json
-import math
 import time
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 import torch.nn.functional as F
-from tqdm.auto import tqdm
 
 from seeklib.agents.base import CheckpointMixin, rng_state, set_rng_state
 from seeklib.buffers.frame_buffer import FrameReplayBuffer, PrioritizedFrameReplayBuffer
-from seeklib.device import autocast_context, keep_freed_memory, resolve_device
+from seeklib.device import autocast_context, resolve_device
 from seeklib.nets.atari import DuelingQNetwork
 from seeklib.targets import hard_update
 
@@ -268,6 +262,11 @@ class D3QNAgent(CheckpointMixin):
     def on_episode_end(self) -> None:
         pass
 
+    @property
+    def buffer(self) -> FrameReplayBuffer | None:
+        """The replay buffer under the name every agent uses (``seeklib.train.train`` checkpoints it)."""
+        return self.replay
+
     # ------------------------------------------------------------------ learning
     def ready(self) -> bool:
         """True once ``learning_starts`` transitions were observed and the buffer can fill a few batches.
@@ -362,303 +361,6 @@ class D3QNAgent(CheckpointMixin):
             set_rng_state(self.rng, state["rng"])
         if "torch_rng" in state:
             torch.set_rng_state(state["torch_rng"])
-
-
-# ---------------------------------------------------------------------- the vectorised training loop
-def evaluate_atari(
-    agent: D3QNAgent,
-    env_id: str,
-    episodes: int = 10,
-    seed: int = 1_000_000,
-    max_steps: int = 27_000,
-    epsilon: float = 0.0,
-) -> dict[str, float]:
-    """Real game score of ``agent`` over ``episodes`` full games, all played at once.
-
-    Each game runs in its own copy of the evaluation variant (no reward clipping, no life-loss episodes, FIRE
-    after a lost life); reset seeds ``seed .. seed + episodes - 1``; at most ``max_steps`` agent steps each
-    (27,000 = the 108,000-frame cap). ``epsilon``: the chance of a random action per step (0 = greedy, the
-    seed's "no exploration"; 0.001 as in Dopamine keeps a deterministic policy from looping forever). The
-    random actions come from a generator of their own, so evaluating never changes the training RNG.
-    """
-    from seeklib.envs.atari import fire_action_index, make_atari_vector
-
-    rng = np.random.default_rng(seed)
-    venv = make_atari_vector(env_id, episodes, train=False, autoreset_mode="SameStep")
-    try:
-        fire = fire_action_index(venv)
-        obs, info = venv.reset(seed=seed)
-        lives = info["lives"].copy()
-        returns = np.zeros(episodes)
-        lengths = np.zeros(episodes, np.int64)
-        running = np.ones(episodes, bool)
-        force_fire = np.zeros(episodes, bool)
-        for _ in range(max_steps):
-            actions = agent.act_batch(obs, explore=False)
-            if epsilon > 0:
-                random = rng.random(episodes) < epsilon
-                actions = np.where(random, rng.integers(0, agent.n_actions, size=episodes), actions)
-            if fire is not None:
-                actions = np.where(force_fire, fire, actions)
-            obs, r, te, tr, info = venv.step(actions.astype(np.int32))
-            returns += np.where(running, r, 0.0)
-            lengths += running
-            force_fire = info["lives"] < lives
-            lives = info["lives"].copy()
-            running &= ~(te | tr)
-            if not running.any():
-                break
-    finally:
-        venv.close()
-    return {
-        "eval_return_mean": float(returns.mean()),
-        "eval_return_std": float(returns.std()),
-        "eval_length_mean": float(lengths.mean()),
-    }
-
-
-def train_d3qn(
-    env_id: str,
-    total_steps: int,
-    run_dir: str | Path | None = None,
-    *,
-    seed: int = 0,
-    config: D3QNConfig | None = None,
-    device: str = "auto",
-    eval_every: int = 50_000,
-    eval_episodes: int = 10,
-    eval_max_steps: int = 27_000,
-    eval_epsilon: float = 0.001,
-    checkpoint_every: int | None = None,
-    resume: bool = False,
-    log_every: int = 1_000,
-    progress: bool = True,
-    agent: D3QNAgent | None = None,
-    _stop_at: int | None = None,
-    **overrides,
-) -> dict[str, Any]:
-    """Train D3QN on an ALE game with ``config.num_envs`` games stepped together; what the CLI runs.
-
-    Args:
-        env_id: any ALE id (``PongNoFrameskip-v4``, ``BreakoutNoFrameskip-v4``, ...).
-        total_steps: agent steps in all, summed over the games (x4 for emulator frames).
-        run_dir: gets ``config.json``, ``provenance.json``, ``progress.csv``, ``eval.csv``, ``checkpoint.pt``
-            and ``replay-<step>.pt``; ``None``: nothing.
-        seed: seeds torch/numpy, the networks and the games' resets.
-        config: ``D3QNConfig``; ``overrides`` (field=value) replace its fields, unknown names fail clearly.
-        eval_every: agent steps between evaluations of ``eval_episodes`` full games (0: only at the end).
-        eval_max_steps: cap on the agent steps of one evaluation game (27,000 = 108,000 frames).
-        eval_epsilon: random-action rate while evaluating (``evaluate_atari``); 0.001 by default.
-        checkpoint_every: agent steps between checkpoints (default 25,000); also after each evaluation and
-            when the process gets SIGTERM or SIGINT (it then stops, the result says ``"stopped": True``).
-        resume: continue from ``run_dir/checkpoint.pt``: nets, optimiser, replay buffer with its priorities,
-            RNG states, counters and schedules. The games themselves restart (ALE's vector env cannot save its
-            emulators): the games in progress at the checkpoint are dropped, not logged, and the replay cuts
-            them as truncated. Refuses a run whose ``config.json`` differs from this call's settings.
-        log_every: agent steps between rows of averaged losses.
-        agent: continue training this agent instead of building one.
-
-    Returns:
-        ``{"agent", "run_dir", "step", "episodes", "wall_time_s", "steps_per_s", "last_eval", "returns",
-        "stopped"}`` where ``returns`` holds ``(step, real game score)`` of each game finished in this call.
-    """
-    from seeklib.agents.base import config_from_overrides
-    from seeklib.checkpoint import load_checkpoint, load_run_replay, save_run_checkpoint
-    from seeklib.envs.atari import fire_action_index, make_atari_vector
-    from seeklib.logger import RunLogger
-    from seeklib.runs import GracefulStop, provenance
-
-    if total_steps < 1:
-        raise ValueError(f"total_steps must be >= 1, got {total_steps}")
-    if config is None:
-        config = config_from_overrides(D3QNConfig, overrides)
-    elif overrides:
-        config = dataclasses.replace(config, **overrides)
-    np.random.seed(seed)
-    torch.manual_seed(seed)
-    keep_freed_memory()  # ~20 % faster updates on a CPU (seeklib.device)
-    n = config.num_envs
-    venv = make_atari_vector(env_id, n, train=True, seed=seed, autoreset_mode="SameStep")
-    obs_space = gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
-    if agent is None:
-        agent = D3QNAgent(obs_space, venv.single_action_space, config, device=device, seed=seed)
-    config = agent.config
-    if agent.replay is None or agent.replay.n_envs != n:  # a given agent keeps its replay
-        agent.make_replay(n)
-    run_dir = Path(run_dir) if run_dir is not None else None
-    step, episodes, wall_before, resumes = 0, 0, 0.0, 0
-    logger = None
-    if run_dir is not None:
-        run_config = {
-            "algo": "d3qn",
-            "env_id": env_id,
-            "total_steps": total_steps,
-            "seed": seed,
-            "eval_every": eval_every,
-            "eval_episodes": eval_episodes,
-            "eval_epsilon": eval_epsilon,
-            "loop": "train_d3qn",
-            "agent": json.loads(json.dumps(dataclasses.asdict(config))),
-        }
-        ckpt = run_dir / "checkpoint.pt"
-        logger = RunLogger(run_dir, run_config, resume=resume and ckpt.exists())  # refuses a changed config
-        if resume and ckpt.exists():
-            payload = load_checkpoint(ckpt)
-            agent.load_state_dict(payload["state"])
-            train_state = payload["train"]
-            step, episodes = int(train_state["step"]), int(train_state["episodes"])
-            wall_before, resumes = float(train_state.get("wall_time_s", 0.0)), int(train_state.get("resumes", 0)) + 1
-            replay_state = load_run_replay(run_dir, payload)
-            if replay_state is not None:
-                agent.replay.load_state_dict(replay_state)
-            logger.truncate_after(step)
-        elif resume:
-            print(f"--resume: no checkpoint in {run_dir}; starting a fresh run there")
-        (run_dir / "provenance.json").write_text(json.dumps({**provenance(), "resumes": resumes}, indent=2))
-
-    fire = fire_action_index(venv)
-    # A resumed run cannot restore the emulators: it starts new games, seeded apart from the first ones.
-    obs, info = venv.reset(seed=seed + 104_729 * resumes)
-    lives = info["lives"].copy()
-    force_fire = np.zeros(n, bool)
-    ep_ret, ep_len = np.zeros(n), np.zeros(n, np.int64)
-    returns: list[tuple[int, float]] = []
-    loss_sums: dict[str, float] = {}
-    loss_count = 0
-    last_eval: dict[str, float] = {}
-    next_eval = (step // eval_every + 1) * eval_every if eval_every else math.inf
-    checkpoint_every = checkpoint_every or 25_000
-    next_ckpt = (step // checkpoint_every + 1) * checkpoint_every
-    next_log = (step // log_every + 1) * log_every
-    start, start_step = time.time(), step
-
-    def checkpoint() -> None:
-        if run_dir is not None:
-            state = {"step": step, "episodes": episodes, "seed": seed, "env_id": env_id, "resumes": resumes}
-            state["wall_time_s"] = wall_before + time.time() - start
-            save_run_checkpoint(run_dir, agent.checkpoint(), state, agent.replay.state_dict())
-
-    bar = tqdm(
-        total=total_steps,
-        initial=step,
-        desc=f"d3qn {env_id}",
-        disable=not progress,
-        dynamic_ncols=True,
-        mininterval=2.0,
-    )
-    stop = GracefulStop()
-    try:
-        with stop:
-            while step < total_steps:
-                actions = agent.act_batch(obs, explore=True)
-                if fire is not None:  # after a lost life, serve the ball (what FireResetEnv does after reset)
-                    actions = np.where(force_fire, fire, actions)
-                next_obs, raw, te, tr, info = venv.step(actions.astype(np.int32))
-                new_lives = info["lives"]
-                life_lost = new_lives < lives
-                game_over = tr | (te & ~life_lost)  # the C++ env reset these games already (SameStep)
-                real_next = next_obs
-                if game_over.any():
-                    real_next = next_obs.copy()
-                    real_next[game_over] = np.asarray(info["final_obs"])[game_over]
-                # Learning sees clipped rewards and life loss as terminal; a real game over is terminal too.
-                agent.observe_batch(obs, actions, np.sign(raw).astype(np.float32), real_next, te, tr & ~te)
-                ep_ret += raw
-                ep_len += 1
-                step += n
-                for i in np.flatnonzero(game_over):
-                    episodes += 1
-                    returns.append((step, float(ep_ret[i])))
-                    if logger:
-                        logger.log_progress(step, episode_return=float(ep_ret[i]), episode_length=int(ep_len[i]))
-                    ep_ret[i], ep_len[i] = 0.0, 0
-                force_fire = life_lost & ~game_over
-                lives = new_lives.copy()
-                obs = next_obs
-                if agent.ready():
-                    # one update per train_freq agent steps: n steps were just taken (n, train_freq integers)
-                    for _ in range((step // config.train_freq) - ((step - n) // config.train_freq)):
-                        for k, v in agent.learn().items():
-                            loss_sums[k] = loss_sums.get(k, 0.0) + v
-                        loss_count += 1
-                bar.update(n)
-                if step >= next_log or step >= total_steps:
-                    next_log += log_every
-                    if loss_count and logger:
-                        logger.log_progress(step, **{k: v / loss_count for k, v in loss_sums.items()})
-                    if returns:
-                        recent = [r for _, r in returns[-10:]]
-                        bar.set_postfix(
-                            ret10=f"{np.mean(recent):.1f}",
-                            eps=f"{agent.epsilon:.2f}",
-                            **({"eval": f"{last_eval['eval_return_mean']:.1f}"} if last_eval else {}),
-                        )
-                    loss_sums, loss_count = {}, 0
-                if step >= next_eval or step >= total_steps:
-                    next_eval += eval_every if eval_every else 0
-                    if eval_episodes:
-                        last_eval = evaluate_atari(
-                            agent, env_id, eval_episodes, max_steps=eval_max_steps, epsilon=eval_epsilon
-                        )
-                        if logger:
-                            logger.log_eval(step, **last_eval)
-                    checkpoint()
-                    next_ckpt = (step // checkpoint_every + 1) * checkpoint_every
-                elif step >= next_ckpt or stop.requested:
-                    checkpoint()
-                    next_ckpt = (step // checkpoint_every + 1) * checkpoint_every
-                if stop.requested or (_stop_at is not None and step >= _stop_at):
-                    break
-    finally:
-        bar.close()
-        venv.close()
-        if logger:
-            logger.close()
-    wall = time.time() - start
-    if stop.requested:
-        print(f"stopped by signal {stop.signum} at step {step:,}; checkpoint written, continue with --resume")
-    return {
-        "agent": agent,
-        "run_dir": str(run_dir) if run_dir else None,
-        "step": step,
-        "episodes": episodes,
-        "wall_time_s": wall,
-        "steps_per_s": (step - start_step) / max(wall, 1e-9),
-        "last_eval": last_eval,
-        "returns": returns,
-        "stopped": stop.requested,
-        "signum": stop.signum,
-    }
-
-
-def play_frames(
-    agent: D3QNAgent, env_id: str, steps: int = 1_000, seed: int = 2_000_000, epsilon: float = 0.0
-) -> tuple[list[np.ndarray], dict[str, float]]:
-    """Play one game (evaluation variant) for at most ``steps`` agent steps; return its frames.
-
-    The agent acts greedily but for a random action with probability ``epsilon`` (the evaluation's rate).
-    The frames are the screens rendered at each agent step, upscaled 2x (HxWx3 uint8); write them with
-    ``seeklib.figures.save_gif``. Also returns ``{"score": real game score, "steps": agent steps played}``.
-    """
-    from seeklib.envs.atari import make_atari
-
-    env = make_atari(env_id, train=False, render_mode="rgb_array")
-    rng = np.random.default_rng(seed)
-    obs, _ = env.reset(seed=seed)
-    frames, score, played = [env.render()], 0.0, 0
-    for _ in range(steps):
-        action = agent.act(obs, explore=False)
-        if epsilon > 0 and rng.random() < epsilon:
-            action = int(rng.integers(env.action_space.n))
-        obs, r, te, tr, _ = env.step(action)
-        score += r
-        played += 1
-        frames.append(env.render())
-        if te or tr:
-            break
-    env.close()
-    big = [np.kron(f, np.ones((2, 2, 1), np.uint8)) for f in frames]
-    return big, {"score": score, "steps": played}
 
 
 def update_timings(repeats: int = 10, batch_size: int = 32, n_actions: int = 6) -> dict[str, float]:

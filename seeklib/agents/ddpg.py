@@ -38,7 +38,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from seeklib.agents.base import rng_state, set_rng_state
+from seeklib.agents.base import BatchActing, rng_state, set_rng_state
 from seeklib.device import resolve_device
 from seeklib.noise import make_noise
 from seeklib.targets import hard_update, soft_update
@@ -201,7 +201,7 @@ def _make_optimizer(kind: str, params, lr: float, momentum: float, weight_decay:
     return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
 
 
-class DDPGAgent:
+class DDPGAgent(BatchActing):
     """DDPG with the agent protocol of CONTRIBUTING.md (``act``, ``observe``, ``update``, checkpoints).
 
     Args:
@@ -374,7 +374,7 @@ class DDPGAgent:
     # ---- checkpoints: plain data and tensors only (torch.load(weights_only=True)) ----
     def state_dict(self, include_buffer: bool = False) -> dict:
         """Nets, optimisers, counters, generator states; the replay buffer only if ``include_buffer``
-        (``seeklib.train`` saves it separately as ``buffer.pt``)."""
+        (``seeklib.train`` saves it separately, in the ``replay-<step>.pt`` its checkpoint names)."""
         state = {
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),

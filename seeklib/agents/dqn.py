@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from seeklib.agents.base import CheckpointMixin, rng_state, set_rng_state
+from seeklib.agents.base import BatchActing, CheckpointMixin, rng_state, set_rng_state
 from seeklib.buffers import PrioritizedReplayBuffer, ReplayBuffer
 from seeklib.device import resolve_device
 from seeklib.nets.mlp import QNetwork
@@ -70,7 +70,7 @@ def dqn_targets(r: torch.Tensor, terminated: torch.Tensor, q_next: torch.Tensor,
     return r + gamma * (1.0 - terminated) * q_next
 
 
-class DQNAgent(CheckpointMixin):
+class DQNAgent(BatchActing, CheckpointMixin):
     """DQN for vector observations and a ``Discrete`` action space."""
 
     algo = "dqn"
@@ -95,6 +95,7 @@ class DQNAgent(CheckpointMixin):
         self.config = c = config or DQNConfig()
         self.device = resolve_device(device)
         self.n_actions = int(action_space.n)
+        self.seed = int(seed)  # kept in the checkpoint, so a reloaded agent is rebuilt with it
         torch.manual_seed(seed)
         self.q = QNetwork(obs_space.shape[0], self.n_actions, c.hidden).to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from seeklib.agents.base import rng_state, set_rng_state
+from seeklib.agents.base import BatchActing, rng_state, set_rng_state
 from seeklib.device import resolve_device
 from seeklib.nets.mlp import Actor
 from seeklib.nets.twin import TwinCritic
@@ -190,7 +190,7 @@ class FlatParams:
         self.grad.zero_()
 
 
-class TD3Agent:
+class TD3Agent(BatchActing):
     """TD3 with the agent protocol of CONTRIBUTING.md.
 
     Args:

@@ -103,6 +103,62 @@ def fire_action_index(venv) -> int | None:
     return None
 
 
+class AtariGames:
+    """``num_envs`` games of one ALE id, stepped together in C++, with the DQN episode rules in one place.
+
+    Both variants press FIRE after a lost life (the step after it: the agent's action there is replaced, and
+    ``info["action"]`` says which actions the emulator really got), so no policy can stall by never serving.
+
+    | variant      | reward                | ``terminated``                  | ``info["episode_done"]``   |
+    |--------------|-----------------------|---------------------------------|----------------------------|
+    | ``train``    | clipped (``sign``)    | every lost life, and game over  | game over or the time limit |
+    | evaluation   | the real score        | game over                       | the same                   |
+
+    ``info["score"]`` is the real score of the step in both. Games that end restart in the same step
+    (gymnasium's SAME_STEP autoreset): their last observation is ``info["final_obs"][i]`` where
+    ``info["_final_obs"][i]``. Observations are ``uint8 (num_envs, 4, 84, 84)``.
+    """
+
+    def __init__(self, env_id: str, num_envs: int, *, train: bool, seed: int | None = None):
+        self.venv = make_atari_vector(env_id, num_envs, train=train, seed=seed, autoreset_mode="SameStep")
+        self.num_envs, self.train = int(num_envs), bool(train)
+        self.single_observation_space = spaces.Box(0, 255, (4, 84, 84), np.uint8)
+        self.single_action_space = spaces.Discrete(int(self.venv.single_action_space.n))
+        self.fire = fire_action_index(self.venv)
+        self._lives = np.zeros(self.num_envs, np.int64)
+        self._force_fire = np.zeros(self.num_envs, bool)
+
+    def reset(self, *, seed: int | None = None):
+        obs, info = self.venv.reset(seed=seed)
+        self._lives = np.asarray(info["lives"]).copy()
+        self._force_fire[:] = False
+        return obs, info
+
+    def step(self, actions):
+        actions = np.asarray(actions).astype(np.int32)
+        if self.fire is not None:  # after a lost life, serve the ball (what FireResetEnv does after reset)
+            actions = np.where(self._force_fire, self.fire, actions).astype(np.int32)
+        obs, raw, te, tr, info = self.venv.step(actions)
+        lives = np.asarray(info["lives"])
+        life_lost = lives < self._lives
+        game_over = tr | (te & ~life_lost) if self.train else (te | tr)
+        # the C++ env restarted the finished games already (SameStep); their last frame is in final_obs
+        out = dict(info)
+        out["final_obs"] = np.asarray(info["final_obs"]) if game_over.any() else np.zeros_like(obs)
+        out["_final_obs"] = game_over
+        out["score"] = np.asarray(raw, np.float64)
+        out["episode_done"] = game_over
+        out["action"] = actions
+        self._force_fire = life_lost & ~game_over
+        self._lives = lives.copy()
+        reward = np.sign(raw).astype(np.float32) if self.train else np.asarray(raw, np.float32)
+        # learning: a lost life is terminal (train); a time limit only truncates
+        return obs, reward, np.asarray(te, bool), np.asarray(tr & ~te, bool), out
+
+    def close(self) -> None:
+        self.venv.close()
+
+
 class AtariEnv(gym.Env):
     """One preprocessed Atari game as a plain ``gymnasium.Env`` (see the module docstring for the variants).
 

@@ -1,6 +1,6 @@
 """What lesson 05 measures on Atari: its grid of runs, final scores over seeds, a random agent, kept policies.
 
-The runs themselves are ``seeklib.agents.d3qn.train_d3qn`` through ``seeklib.experiments.grid.run_grid`` (so
+The runs themselves are ``seeklib.train_atari.train_d3qn`` through ``seeklib.experiments.grid.run_grid`` (so
 the report's 1M-step runs resume after a stop and can go to Ray); this module only composes them.
 """
 
@@ -118,8 +118,8 @@ class UniformRandomPlayer:
 
 def random_score(env_id: str, episodes: int = 10, max_steps: int = 27_000, seed: int = 1_000_000) -> dict[str, float]:
     """The real game score of uniform random play, by the same evaluation code as the agents."""
-    from seeklib.agents.d3qn import evaluate_atari
     from seeklib.envs.atari import make_atari
+    from seeklib.train_atari import evaluate_atari
 
     env = make_atari(env_id, train=False)
     n_actions = int(env.action_space.n)

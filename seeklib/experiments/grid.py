@@ -95,7 +95,7 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
     if spec.algo == "d3qn":  # the vectorised ALE loop of its own, as the CLI runs it
         from seeklib.agents import agent_classes
         from seeklib.agents.base import config_from_overrides
-        from seeklib.agents.d3qn import train_d3qn
+        from seeklib.train_atari import train_d3qn
 
         result = train_d3qn(
             spec.env_id,

@@ -118,8 +118,11 @@ def train_run(
     resume: bool = False,
     progress: bool = True,
     device: str = "cpu",
+    callbacks: tuple = (),
 ) -> dict[str, Any]:
     """Train one agent; returns ``{"agent", "summary", "visits", "wall_time_s", "train_wall_s", "run_dir"}``.
+
+    ``callbacks`` go to ``seeklib.train.train`` (e.g. ``SelectBest`` for model selection on validation forests).
 
     ``visits`` is an array ``(n, 3)`` of ``(step, x, y)`` in the source-aligned frame (``record_visits``).
     ``wall_time_s`` is this call's time (a finished run only loads); ``train_wall_s`` the run's own training time
@@ -150,6 +153,7 @@ def train_run(
         progress=progress,
         log_every=min(1_000, max(10, total_steps // 100)),
         extra_config={"env": {"obs_mode": obs_mode, "reward": reward, **env_kwargs}},
+        callbacks=callbacks,
     )
     elapsed = time.time() - started
     visits = np.array(recorders[0].visits, dtype=np.float32) if recorders else np.zeros((0, 3), np.float32)
@@ -366,13 +370,14 @@ def run_variant(
 ) -> dict[str, Any]:
     """Train (or resume a finished run of) one configuration, then measure it on ``forests`` held-out forests.
 
-    The run lives in ``root/<name>_s<seed>``; the held-out result is cached in ``heldout.json`` there and the
-    visits in ``visits.npy``, so re-executing a notebook reuses finished runs.
+    The run lives in ``root/<name>_s<seed>-<hash of its spec>`` (``seeklib.runs.spec_hash``: any change of config,
+    env, reward or selection makes a new run); the held-out result is cached in ``heldout.json`` there and the
+    visits in ``visits.npy``, so re-executing a notebook reuses finished runs and only those.
 
-    ``select_every > 0`` adds *model selection*: training stops every ``select_every`` steps, the noise-free
-    policy is scored on ``select_forests`` **validation** forests (``VALIDATION_SEED + i``, disjoint from the
-    held-out ones), the best snapshot is kept as ``best.pt`` (loadable with ``seeklib.load_agent``), and the
-    held-out measurement uses it. DDPG's policy quality swings during training; selecting on validation forests
+    ``select_every > 0`` adds *model selection* (``seeklib.train.SelectBest``): every ``select_every`` steps the
+    noise-free policy is scored on ``select_forests`` **validation** forests (``VALIDATION_SEED + i``, disjoint
+    from the held-out ones), the best snapshot is kept as ``best.pt`` (loadable with ``seeklib.load_agent``), and
+    the held-out measurement uses it. DDPG's policy quality swings during training; selecting on validation forests
     and testing on others keeps the held-out number honest.
 
     Returns ``train_run``'s dict plus ``heldout`` (``held_out_success``), ``q`` (``q_magnitudes``), ``selection``
@@ -380,34 +385,27 @@ def run_variant(
     """
     import json
 
-    from seeklib.checkpoint import load_checkpoint, save_checkpoint
+    from seeklib.checkpoint import load_checkpoint
+    from seeklib.runs import spec_hash
 
-    run_dir = Path(root) / f"{name}_s{seed}"
+    # the directory is named by everything the run computes (not its step budget, so a longer budget resumes it)
+    spec = {"config": config, "algo": algo, "obs_mode": obs_mode, "reward": reward, "env_kwargs": env_kwargs or {},
+            "seed": seed, "select_every": select_every, "select_forests": select_forests}  # fmt: skip
+    run_dir = Path(root) / f"{name}_s{seed}-{spec_hash(spec)}"
     kw = dict(config=config, run_dir=run_dir, seed=seed, obs_mode=obs_mode, reward=reward, algo=algo,
               record_visits=record_visits, env_kwargs=env_kwargs, resume=True, progress=progress)  # fmt: skip
     selection: list = []
-    sel_path = run_dir / "selection.json"
     if select_every > 0:
-        selection = json.loads(sel_path.read_text()) if sel_path.exists() else []
-        done = {int(row[0]) for row in selection}
-        visits, start = [], 0
-        for end in [*range(select_every, total_steps, select_every), total_steps]:
-            out = train_run(total_steps=end, **kw)
-            if len(out["visits"]) > 1:
-                out["visits"][:, 0] += start  # the recorder counts from 0 in every chunk
-                visits.append(out["visits"])
-            start = end
-            if end in done:
-                continue
-            val = held_out_success(out["agent"], obs_mode=obs_mode, reward=reward, forests=select_forests,
+        from seeklib.train import SelectBest
+
+        def validation_score(agent) -> tuple[float, float]:
+            val = held_out_success(agent, obs_mode=obs_mode, reward=reward, forests=select_forests,
                                    env_kwargs=env_kwargs, seed=VALIDATION_SEED)  # fmt: skip
-            score = (val["success_rate"], val["eval_return_mean"])
-            if not selection or score > max((r[1], r[2]) for r in selection):
-                save_checkpoint(run_dir / "best.pt", {**out["agent"].checkpoint(), "train": {"step": end}})
-            selection.append([end, *score])
-            sel_path.write_text(json.dumps(selection))
-        if visits:
-            out["visits"] = np.concatenate(visits)
+            return val["success_rate"], val["eval_return_mean"]
+
+        select = SelectBest(select_every, validation_score)
+        out = train_run(total_steps=total_steps, callbacks=(select,), **kw)
+        selection = select.history
         out["agent"].load_state_dict(load_checkpoint(run_dir / "best.pt")["state"])
     else:
         out = train_run(total_steps=total_steps, **kw)

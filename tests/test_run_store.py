@@ -1,0 +1,99 @@
+"""One run store: runs named by what they compute, resumes that refuse other settings, independent budgets."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from seeklib.agents import load_agent, make_agent
+from seeklib.checkpoint import save_checkpoint
+from seeklib.logger import RunLogger
+from seeklib.profiles import budget
+from seeklib.runs import ConfigMismatchError, config_differences, lesson_runs, run_root, spec_hash
+
+
+def test_spec_hash_changes_with_every_part_and_ignores_key_order():
+    spec = {"config": {"lr": 1e-3, "tau": 0.005}, "seed": 0, "env_kwargs": {"grad_feature": True}}
+    same = {"seed": 0, "env_kwargs": {"grad_feature": True}, "config": {"tau": 0.005, "lr": 1e-3}}
+    assert spec_hash(spec) == spec_hash(same)
+    for change in ({"config": {"lr": 3e-4, "tau": 0.005}}, {"seed": 1}, {"env_kwargs": {"grad_feature": False}}):
+        assert spec_hash({**spec, **change}) != spec_hash(spec), change
+
+
+def test_run_variant_recomputes_when_the_config_changes(tmp_path, monkeypatch):
+    """Editing a config trains a new run (a new directory), the same config reuses the finished one."""
+    from seeklib.experiments import source_seeking as ss
+
+    calls = []
+
+    def fake_train_run(**kw):
+        calls.append(kw["run_dir"])
+        kw["run_dir"].mkdir(parents=True, exist_ok=True)
+        return {"agent": object(), "visits": np.zeros((0, 3)), "run_dir": str(kw["run_dir"])}
+
+    monkeypatch.setattr(ss, "train_run", fake_train_run)
+    monkeypatch.setattr(ss, "held_out_success", lambda *a, **k: {"success_rate": 0.5})
+    monkeypatch.setattr(ss, "q_magnitudes", lambda agent: {})
+    a = ss.run_variant("v", {"tau": 0.005}, root=tmp_path, total_steps=10)
+    b = ss.run_variant("v", {"tau": 0.005}, root=tmp_path, total_steps=10)
+    ss.run_variant("v", {"tau": 0.01}, root=tmp_path, total_steps=10)
+    assert a["heldout"] == b["heldout"] == {"success_rate": 0.5}
+    assert calls[0] == calls[1] != calls[2]  # the same spec resumes its own directory; a new one gets its own
+    assert calls[0].name.startswith("v_s0-") and calls[2].name.startswith("v_s0-")
+
+
+def test_resume_refuses_a_changed_config_and_names_the_keys(tmp_path):
+    RunLogger(tmp_path, {"algo": "dqn", "seed": 0, "agent": {"lr": 1e-3, "gamma": 0.99}, "total_steps": 10})
+    with pytest.raises(ConfigMismatchError, match=r"agent\.lr: 0\.001 in the run, 0\.0003 asked"):
+        RunLogger(tmp_path, {"algo": "dqn", "seed": 0, "agent": {"lr": 3e-4, "gamma": 0.99}, "total_steps": 10},
+                  resume=True)  # fmt: skip
+    # a longer budget is a continuation, not a different run
+    RunLogger(
+        tmp_path, {"algo": "dqn", "seed": 0, "agent": {"lr": 1e-3, "gamma": 0.99}, "total_steps": 20}, resume=True
+    )
+    assert config_differences({"a": {"b": 1}}, {"a": {"b": 1, "c": 2}}) == ["a.c: '<missing>' in the run, 2 asked"]
+
+
+def test_cli_resume_of_a_changed_config_exits_2_naming_the_key(tmp_path, capsys):
+    from seeklib.run import main
+
+    args = ["--env_name", "CartPole-v1", "--algo", "dqn", "--total_steps", "300", "--run_dir", str(tmp_path),
+            "--eval_every", "300", "--eval_episodes", "1", "--no_progress", "--set", "learning_starts=100"]  # fmt: skip
+    assert main(args) == 0
+    with pytest.raises(SystemExit) as exc:
+        main([*args[:-1], "learning_starts=200", "--resume"])
+    assert exc.value.code == 2
+    assert "agent.learning_starts: 100 in the run, 200 asked" in capsys.readouterr().err
+
+
+def test_a_reloaded_agent_keeps_its_seed(tmp_path):
+    box = gym.spaces.Box(-1, 1, (3,), np.float32)
+    agent = make_agent("dqn", box, gym.spaces.Discrete(2), device="cpu", seed=7)
+    save_checkpoint(tmp_path / "checkpoint.pt", agent.checkpoint())
+    assert load_agent(tmp_path, device="cpu").seed == 7
+
+
+def test_budget_returns_an_independent_copy():
+    first = budget("05_d3qn_atari", "report")
+    first["games"]["PongNoFrameskip-v4"] = 1
+    first["ablation"]["PongNoFrameskip-v4"]["seeds"].append(99)
+    again = budget("05_d3qn_atari", "report")
+    assert (
+        again["games"]["PongNoFrameskip-v4"] == 1_000_000 and 99 not in again["ablation"]["PongNoFrameskip-v4"]["seeds"]
+    )
+
+
+def test_one_layout_under_the_run_root(tmp_path, monkeypatch):
+    monkeypatch.setenv("SEEKLIB_RUN_ROOT", str(tmp_path / "store"))
+    assert run_root() == tmp_path / "store"
+    assert lesson_runs("05_d3qn_atari", "report") == tmp_path / "store" / "05_d3qn_atari" / "report"
+    from seeklib.experiments.grid import runs_root
+    from seeklib.experiments.source_seeking import runs_dir
+
+    assert runs_root("01_x", "smoke") == runs_dir("smoke", "01_x") == tmp_path / "store" / "01_x" / "smoke"
+    monkeypatch.delenv("SEEKLIB_RUN_ROOT")
+    assert run_root().name == "runs"
+    json.dumps(str(run_root()))
