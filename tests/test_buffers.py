@@ -132,11 +132,17 @@ def test_importance_weights_by_hand():
     fill(buf, 4)
     buf.update_priorities(np.arange(4), [1.0, 2.0, 3.0, 4.0])
     b = buf.sample(4, beta=0.5)
-    # P = p / 10; w_i = (N P_i)^-beta / max_j w_j, max at the smallest P = 0.1:
-    # w = sqrt(0.4 / (4 P_i)) -> for P = [.1, .2, .3, .4]: [1, 0.70711, 0.57735, 0.5]
-    expected = {0: 1.0, 1: np.sqrt(0.5), 2: np.sqrt(1 / 3), 3: 0.5}
-    for i, w in zip(b.indices, b.weights):
-        assert w == pytest.approx(expected[int(i)], rel=1e-6)
+    # P = p / 10; w_i = (N P_i)^-beta / max_j w_j over the batch, the max at the batch's smallest P:
+    # w_i = sqrt(P_min / P_i); a stratified draw of 4 from [.1, .2, .3, .4] holds slots 0..3 once each here
+    P = np.array([0.1, 0.2, 0.3, 0.4])[b.indices]
+    expected = np.sqrt(P.min() / P)
+    np.testing.assert_allclose(b.weights, expected, rtol=1e-6)
+    assert b.weights.max() == pytest.approx(1.0)
+    # a small priority elsewhere in the buffer does not shrink a batch that does not hold it
+    buf.update_priorities([0], [1e-6])
+    b = buf.sample(3, beta=1.0)
+    if 0 not in b.indices:
+        assert b.weights.max() == pytest.approx(1.0) and b.weights.min() >= 0.25
 
 
 def test_new_transitions_get_max_priority_and_beta_anneals():

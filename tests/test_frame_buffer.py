@@ -132,8 +132,9 @@ def test_per_importance_weights_hand_computed():
     """Three transitions with p^alpha = 1, 2, 5 (total 8, N = 3), beta = 0.5.
 
     P = 1/8, 2/8, 5/8;  w = (N P)^-beta = (3/8)^-0.5, (6/8)^-0.5, (15/8)^-0.5 = 1.63299, 1.15470, 0.73030;
-    divided by the largest over the buffer (1.63299): 1.0, 0.70711, 0.44721. A batch that holds only the two
-    larger ones keeps 0.70711, 0.44721 (Schaul's max over the buffer), not 1.0, 0.63246 (a max over the batch).
+    divided by the largest in the batch (1.63299): 1.0, 0.70711, 0.44721. A batch that holds only the two
+    larger ones is divided by its own largest (1.15470): 1.0, 0.63246 -- the rule of Dopamine's Rainbow,
+    which no tiny priority elsewhere in the buffer can shrink (``importance_weights`` says why).
     """
     buf = PrioritizedFrameReplayBuffer(capacity=200, n_step=1, alpha=1.0, eps=0.0, frame_shape=(H, W))
     for obs, a, r, nxt, _, _ in synthetic_streams(1, 3, seed=0):
@@ -141,10 +142,15 @@ def test_per_importance_weights_hand_computed():
     slots = np.flatnonzero(buf.valid)
     assert len(slots) == 3
     buf.update_priorities(slots, np.array([1.0, 2.0, 5.0]))
-    w = importance_weights(buf.tree.leaves[slots], buf.tree.leaves, beta=0.5)
+    w = importance_weights(buf.tree.leaves[slots], beta=0.5)
     np.testing.assert_allclose(w, [1.0, 0.7071068, 0.4472136], rtol=1e-6)
-    w_two = importance_weights(buf.tree.leaves[slots[1:]], buf.tree.leaves, beta=0.5)
-    np.testing.assert_allclose(w_two, [0.7071068, 0.4472136], rtol=1e-6)
+    w_two = importance_weights(buf.tree.leaves[slots[1:]], beta=0.5)
+    np.testing.assert_allclose(w_two, [1.0, 0.6324555], rtol=1e-6)
+    # a brute-force reference on a sampled batch: (N P(i))^-beta over the largest of the batch
+    b = buf.sample(16, beta=0.7)
+    P = buf.tree.leaves[b.indices] / buf.tree.total
+    ref = (len(buf) * P) ** -0.7
+    np.testing.assert_allclose(b.weights, ref / ref.max(), rtol=1e-6)
     # sampling frequencies follow P(i) = p_i / sum p
     counts = np.zeros(3)
     for _ in range(400):

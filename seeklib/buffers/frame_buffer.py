@@ -326,8 +326,8 @@ class PrioritizedFrameReplayBuffer(FrameReplayBuffer):
     """Proportional prioritised replay (Schaul et al. 2016) over a ``FrameReplayBuffer``.
 
     P(i) = p_i^alpha / sum_k p_k^alpha with p_i = |delta_i| + eps; new transitions get the largest priority so
-    far. Importance weights w_i = (N P(i))^(-beta) / max_j w_j, the max over the buffer as in Schaul et al.
-    (``seeklib.buffers.sum_tree.importance_weights``, shared with ``PrioritizedReplayBuffer``), so they only
+    far. Importance weights w_i = (N P(i))^(-beta) / max_j w_j, the max over the sampled batch
+    (``seeklib.buffers.sum_tree.importance_weights`` says why; shared with ``PrioritizedReplayBuffer``), so they only
     ever scale the loss down; beta is annealed linearly from ``beta0`` to 1 over ``beta_steps`` calls to
     ``sample``. N is the number of sampleable transitions.
     """
@@ -368,7 +368,7 @@ class PrioritizedFrameReplayBuffer(FrameReplayBuffer):
         self._check_can_sample(batch_size)
         beta = self.beta if beta is None else float(beta)
         idx = self._draw(batch_size)
-        weights = importance_weights(self.tree.leaves[idx], self.tree.leaves, beta)
+        weights = importance_weights(self.tree.leaves[idx], beta)
         self.samples_drawn += 1
         return self._gather(idx, weights)
 

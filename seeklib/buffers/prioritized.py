@@ -76,7 +76,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         idx = self.tree.find(u)
         # A slot past the filled range can only be hit through round-off at the very end; resample it.
         idx = np.where(idx < self.size, idx, self.rng.integers(0, self.size, size=batch_size))
-        weights = importance_weights(self.tree.leaves[idx], self.tree.leaves[: self.size], beta)
+        weights = importance_weights(self.tree.leaves[idx], beta)
         self.samples_drawn += 1
         return self._gather(idx, weights)
 

@@ -10,18 +10,24 @@ from __future__ import annotations
 import numpy as np
 
 
-def importance_weights(sampled: np.ndarray, leaves: np.ndarray, beta: float) -> np.ndarray:
-    """Schaul et al. (2016): w_i = (N P(i))^(-beta) / max_j w_j, the max over the whole buffer.
+def importance_weights(sampled: np.ndarray, beta: float) -> np.ndarray:
+    """Schaul et al. (2016): w_i = (N P(i))^(-beta) / max_j w_j, the max over the sampled batch.
 
-    ``sampled`` are the priorities p_i^alpha of the drawn slots ``(B,)``, ``leaves`` every slot's priority
-    (zeros are empty slots and do not count). The largest weight belongs to the smallest priority, so
-    w_i = (p_i / p_min)^(-beta), in (0, 1]; N and the total cancel. Both of seeklib's prioritized buffers
-    use this one rule.
+    ``sampled`` are the priorities p_i^alpha of the drawn slots ``(B,)``. The largest weight belongs to the
+    smallest priority, so w_i = (p_i / min_j p_j)^(-beta), in (0, 1]; N and the total cancel. Both of
+    seeklib's prioritized buffers use this one rule.
+
+    Why the batch and not the whole buffer (as OpenAI Baselines does): a max over the buffer divides every
+    weight by the one transition with the smallest priority there, a TD error of ~0 giving p = eps^alpha. In
+    lesson 05's Pong buffer after 325k agent steps that outlier (1e-3 against a median of 0.19) made the mean
+    weight 0.1 at beta = 0.4 and 0.004 at beta = 1, i.e. a learning rate 250 times smaller once beta had
+    annealed, and the run stopped learning (evaluation -21 from 50k to 350k steps). Dopamine's and Kaixhin's
+    Rainbow normalise by the batch max, which keeps the mean weight near 1 whatever the buffer holds.
     """
-    positive = leaves[leaves > 0]
-    if positive.size == 0:
-        raise ValueError("no slot has a positive priority; nothing can be sampled")
-    return (np.asarray(sampled, np.float64) / positive.min()) ** (-float(beta))
+    sampled = np.asarray(sampled, np.float64)
+    if sampled.size == 0 or not (sampled > 0).all():
+        raise ValueError("importance weights need positive priorities for every sampled slot")
+    return (sampled / sampled.min()) ** (-float(beta))
 
 
 class SumTree:
