@@ -1,4 +1,4 @@
-"""Read runs back and draw mean ± a 95 % confidence band over seeds."""
+"""Read runs back and draw them: every seed thin, the mean thick, a 95 % bootstrap band over seeds."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from seeklib.figures import in_notebook_kernel
+from seeklib.stats import seed_band
 
 if not os.environ.get("DISPLAY") and not os.environ.get("MPLBACKEND") and not in_notebook_kernel():
     import matplotlib
@@ -76,21 +77,30 @@ def plot_band(
     smooth: int = 1,
     color=None,
     bounds: tuple[float, float] | None = None,
+    seeds: bool = True,
     **kwargs,
 ):
-    """Draw the mean of ``y`` over runs with a shaded 95 % CI; returns the final mean (or nan).
+    """Draw every run of ``y`` thin, their mean thick, and a shaded 95 % bootstrap interval of the mean over
+    runs (``seeklib.stats.seed_band``); returns the final mean (or nan).
 
-    ``bounds`` clips the band to the values ``y`` can take (CartPole's return lies in [0, 500]): with 3 seeds
-    the Student-t interval is wide and would otherwise reach values no run can have."""
+    The band resamples whole runs, so it never leaves the range of the runs' values at any point (a Student-t
+    band over 3 seeds reached returns no run had). ``bounds`` also clips it to the values ``y`` can take
+    (CartPole's return lies in [0, 500]); ``seeds=False`` leaves out the thin lines. ``kwargs`` go to the
+    mean's line."""
     grid, values = aligned(frames, x, y, smooth=smooth)
     if values.size == 0:
         return float("nan")
-    mean, lo, hi = mean_ci(values)
+    mean, lo, hi = seed_band(values)
     if bounds is not None:
         lo, hi = np.clip(lo, *bounds), np.clip(hi, *bounds)
     n = values.shape[0]
+    if "linewidth" not in kwargs:
+        kwargs.setdefault("lw", 2.0)
     (line,) = ax.plot(grid, mean, label=f"{label} (n={n})" if label else None, color=color, **kwargs)
-    ax.fill_between(grid, lo, hi, alpha=0.2, color=line.get_color(), linewidth=0)
+    if seeds and n > 1:
+        for run in values:
+            ax.plot(grid, run, color=line.get_color(), lw=0.7, alpha=0.45, zorder=line.get_zorder() - 0.1)
+    ax.fill_between(grid, lo, hi, alpha=0.18, color=line.get_color(), linewidth=0)
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     return float(mean[-1])

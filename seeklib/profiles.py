@@ -199,96 +199,94 @@ BUDGETS["03_ddpg_source_seeking"] = {
 }
 
 # ---- 04_reward_shaping --------------------------------------------------------------------------
-# Every variant trains total_steps, keeps its best snapshot on select_forests validation forests (checked every
-# select_every steps) and is measured on variant_forests held-out forests; the best setting -- DDPG and TD3 with
-# every fix, trained best_steps with a check every best_select_every steps -- on eval_forests over all seeds.
-# Image mode with the seed's observation and listing nets has its own, honestly small, budget (listing nets on one
-# CPU core); the camera runs (CameraVector, TD3) train best_steps like the state runs, on camera_seeds.
+# Every variant (the seed's rewards, the difficulties of sec. 4.2, the ablation) trains total_steps on each of
+# variant_seeds, keeps its best snapshot on select_forests *validation* forests (checked every select_every steps)
+# and is measured once on variant_forests held-out forests; the best setting -- DDPG and TD3 with every fix,
+# trained best_steps with a check every best_select_every steps -- on eval_forests over seeds. workers: runs
+# trained side by side (local processes, one thread each; on Ray the cluster decides).
 BUDGETS["04_reward_shaping"] = {
     "smoke": {
         "total_steps": 100,
         "learning_starts": 64,
         "seeds": [0],
+        "variant_seeds": [0],
         "variant_forests": 1,
-        "eval_forests": 2,
+        "eval_forests": 1,
         "lr_grid": [1e-3],
         "decomp_episodes": 1,
-        "td3_seeds": [0],
-        "camera_seeds": [0],
-        "image_seeds": [0],
-        "image_steps": 70,
-        "image_size": 32,
-        "image_buffer": 1_000,
-        "image_train_freq": 4,
-        "image_forests": 1,
         "select_every": 100,
         "select_forests": 1,
         "best_steps": 200,
         "best_select_every": 100,
+        "workers": 1,
     },
     "tutorial": {
         "total_steps": 4_000,
         "learning_starts": 1_000,
         "seeds": [0],
+        "variant_seeds": [0],
         "variant_forests": 5,
         "eval_forests": 20,
         "lr_grid": [1e-4, 1e-3],
         "decomp_episodes": 5,
-        "td3_seeds": [0],
-        "camera_seeds": [0],
-        "image_seeds": [0],
-        "image_steps": 300,
-        "image_size": 32,
-        "image_buffer": 5_000,
-        "image_train_freq": 4,
-        "image_forests": 2,
         "select_every": 1000,
         "select_forests": 5,
         "best_steps": 10_000,
         "best_select_every": 2_500,
+        "workers": 1,
     },
     "report": {
         "total_steps": 20_000,
         "learning_starts": 2_000,
         "seeds": [0, 1, 2],
-        "variant_forests": 20,
+        "variant_seeds": [0, 1, 2],
+        "variant_forests": 100,
         "eval_forests": 100,
         "lr_grid": [1e-4, 1e-3],
         "decomp_episodes": 20,
-        "td3_seeds": [0, 1, 2],
-        "camera_seeds": [0, 1, 2],
-        "image_seeds": [0],
-        "image_steps": 3_000,
-        "image_size": 32,
-        "image_buffer": 20_000,
-        "image_train_freq": 4,
-        "image_forests": 20,
         "select_every": 2500,
         "select_forests": 20,
         "best_steps": 150_000,
         "best_select_every": 5_000,
+        "workers": 2,
     },
     "paper": {
         "total_steps": 200_000,
         "learning_starts": 5_000,
         "seeds": [0, 1, 2, 3, 4],
+        "variant_seeds": [0, 1, 2, 3, 4],
         "variant_forests": 100,
         "eval_forests": 100,
         "lr_grid": [1e-4, 3e-4, 1e-3, 3e-3],
         "decomp_episodes": 100,
-        "td3_seeds": [0, 1, 2],
-        "camera_seeds": [0, 1, 2],
-        "image_seeds": [0, 1, 2],
-        "image_steps": 200_000,
-        "image_size": 64,
-        "image_buffer": 100_000,
-        "image_train_freq": 1,
-        "image_forests": 100,
         "select_every": 10000,
         "select_forests": 50,
         "best_steps": 300_000,
         "best_select_every": 10_000,
+        "workers": 2,
     },
+}
+
+# ---- 04_vision_and_safety -----------------------------------------------------------------------
+# The second half of lesson 04: camera observations, what still fails, and a safety filter. Its runs live in
+# 04_reward_shaping's run store and share that lesson's training keys (_SHARED_04), so the state-mode TD3 runs
+# both lessons use are trained once. Image mode with the seed's observation and listing nets has its own,
+# honestly small, budget (listing nets on one CPU core); the camera runs (CameraVector, TD3) train best_steps
+# like the state runs, on camera_seeds.
+_SHARED_04 = ("total_steps", "learning_starts", "variant_forests", "eval_forests", "select_every",
+              "select_forests", "best_steps", "best_select_every", "workers", "seeds")  # fmt: skip
+_VISION_04 = {
+    "smoke": {"camera_seeds": [0], "image_seeds": [0], "image_steps": 70, "image_size": 32, "image_buffer": 1_000,
+              "image_train_freq": 4, "image_forests": 1},
+    "tutorial": {"camera_seeds": [0], "image_seeds": [0], "image_steps": 300, "image_size": 32,
+                 "image_buffer": 5_000, "image_train_freq": 4, "image_forests": 2},
+    "report": {"camera_seeds": [0, 1, 2], "image_seeds": [0, 1, 2], "image_steps": 3_000, "image_size": 32,
+               "image_buffer": 20_000, "image_train_freq": 4, "image_forests": 100},
+    "paper": {"camera_seeds": [0, 1, 2], "image_seeds": [0, 1, 2], "image_steps": 200_000, "image_size": 64,
+              "image_buffer": 100_000, "image_train_freq": 1, "image_forests": 100},
+}  # fmt: skip
+BUDGETS["04_vision_and_safety"] = {
+    p: {**{k: BUDGETS["04_reward_shaping"][p][k] for k in _SHARED_04}, **_VISION_04[p]} for p in PROFILES
 }
 
 # ---- 05_d3qn_atari ------------------------------------------------------------------------------

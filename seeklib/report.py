@@ -65,20 +65,23 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                            "soft0001_final_eval_return": "return", "total_steps": "int"},
     "03_ddpg_source_seeking": {"final_return": "return", "success_rate": "pct", "total_steps": "int",
                                "eval_forests": "int"},
-    "04_reward_shaping": {"success_rate_state": "pct", "success_rate_image": "pct",
-                          "baseline_success_rate": "pct", "total_steps": "int", "image_steps": "int",
-                          "eval_forests": "int", "best_algo": "text", "best_steps": "int", "image_setting": "text",
-                          "success_rate_image_listing": "pct", "image_listing_steps": "int",
-                          "blind_success_rate": "pct", "image_outcomes": "table", "success_rate_fusion": "pct",
-                          "best_overall_setting": "text", "best_overall_success_rate": "pct",
-                          "filter_outcomes": "table", "baseline_filtered_success_rate": "pct",
-                          "best_unfiltered_setting": "text", "best_unfiltered_success_rate": "pct",
-                          "success_rate_trained_filtered": "pct",
+    "04_reward_shaping": {"success_rate_state": "pct", "baseline_success_rate": "pct", "total_steps": "int",
+                          "eval_forests": "int", "best_algo": "text", "best_steps": "int",
                           "success_rate_ddpg_short": "pct", "success_rate_ddpg_long": "pct",
                           "success_rate_td3_long": "pct", "outcomes": "table",
                           # the tables that answer the seed's section 4.2, placed in the report's section 4
                           "visits": "table", "lr_grid": "table", "optimizers": "pct_table", "rewards": "table",
                           "cosine_farming": "table", "ou_forms": "table", "ablation": "table"},
+    # lesson 04's second part (cameras, failures, the safety filter): read as metric("04_vision_and_safety", ...);
+    # "04" alone names the first part
+    "04_vision_and_safety": {"success_rate_image": "pct", "image_steps": "int", "image_setting": "text",
+                             "success_rate_image_listing": "pct", "image_listing_steps": "int",
+                             "blind_success_rate": "pct", "image_outcomes": "table", "success_rate_fusion": "pct",
+                             "best_overall_setting": "text", "best_overall_success_rate": "pct",
+                             "filter_outcomes": "table", "baseline_filtered_success_rate": "pct",
+                             "best_unfiltered_setting": "text", "best_unfiltered_success_rate": "pct",
+                             "success_rate_trained_filtered": "pct", "baseline_success_rate": "pct",
+                             "eval_forests": "int", "best_steps": "int"},
     "05_d3qn_atari": {"pong_eval_return": "return", "breakout_eval_return": "return", "frames": "int"},
     "06_td3_mujoco": {"hopper_eval_return": "return", "humanoid_eval_return": "return", "steps": "int",
                       "seeds": "seeds", "ddpg_final_bias": "num", "td3_final_bias": "num"},
@@ -137,10 +140,16 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
         "04_ablation": "The fixes, one undone at a time",
         "04_long_training": "The fixed setting trained longer: validation success of DDPG and TD3 over seeds",
         "04_ddpg_vs_td3": "DDPG against TD3 on the same task",
+    },
+    "04_vision_and_safety": {
         "04_image_camera": "Image mode: TD3 with the camera and no range finders, flying blind, and with range finders",
         "04_safety_filter": "The learned policies behind the scripted searcher's safety filter, with a geofence",
     },
 }
+
+# A lesson split out of another reads the results file of the lesson it came from until it has run itself in
+# the report profile (its metrics were measured there, by the same code, before the split; the sidecar says so).
+SPLIT_FROM: dict[str, str] = {"04_vision_and_safety": "04_reward_shaping"}
 
 LESSON_TITLES: dict[str, str] = {
     "00_source_seeking_env": "The source-seeking world",
@@ -148,6 +157,7 @@ LESSON_TITLES: dict[str, str] = {
     "02_target_networks": "Target networks",
     "03_ddpg_source_seeking": "DDPG finds the lost person",
     "04_reward_shaping": "Reward shaping and the difficulties of DDPG",
+    "04_vision_and_safety": "Cameras, what still fails, and a safety filter",
     "05_d3qn_atari": "D3QN on Atari",
     "06_td3_mujoco": "TD3 on MuJoCo",
 }
@@ -204,17 +214,22 @@ READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
         "baseline_success_rate": ("scripted searcher: held-out success", "pct"),
         "total_steps": ("short training budget (steps)", "int"),
         "best_steps": ("long training budget (steps)", "int"),
-        "best_algo": ("the better algorithm with every fix", "text"),
+        "best_algo": ("the better algorithm with every fix (chosen on validation forests)", "text"),
         "success_rate_state_per_seed": ("its held-out success, `state` observations", "per_seed_pct"),
+    },
+    "04_vision_and_safety": {
+        "eval_forests": ("held-out forests", "int"),
+        "baseline_success_rate": ("scripted searcher: held-out success", "pct"),
+        "best_steps": ("training budget (steps)", "int"),
         "image_setting": ("best image setting", "text"),
         "success_rate_image_per_seed": ("its held-out success", "per_seed_pct"),
         "success_rate_image_listing": ("DDPG with the seed's image observation and listing nets", "pct"),
-        "blind_success_rate": ("TD3 flying blind (`state` observations without range finders, seed 0)", "pct"),
+        "blind_success_rate": ("TD3 flying blind (`state` observations without range finders)", "pct"),
         "success_rate_fusion_per_seed": ("TD3 with the camera and the range finders", "per_seed_pct"),
         "best_unfiltered_setting": ("best setting without a safety filter", "text"),
         "best_unfiltered_success_rate": ("its held-out success", "pct"),
         "success_rate_trained_filtered_per_seed": ("TD3 trained behind the safety filter", "per_seed_pct"),
-        "best_overall_setting": ("best of all settings", "text"),
+        "best_overall_setting": ("best of all settings (chosen on validation forests)", "text"),
         "best_overall_success_rate_per_seed": ("its held-out success", "per_seed_pct"),
         "baseline_filtered_success_rate": ("scripted searcher behind the same safety filter", "pct"),
         "image_steps_per_s": ("training speed, camera observations (steps/s)", "num"),
@@ -310,7 +325,7 @@ SEED_RESULTS: dict[str, dict[str, str]] = {
 # The targets the issues set (rows of the comparison table say whether each is met).
 TARGETS: dict[tuple[str, str], tuple[str, float]] = {
     ("04_reward_shaping", "success_rate_state"): (">=", 0.9),
-    ("04_reward_shaping", "success_rate_image"): (">=", 0.8),
+    ("04_vision_and_safety", "success_rate_image"): (">=", 0.8),
     ("05_d3qn_atari", "pong_eval_return"): (">=", 18.0),
     ("05_d3qn_atari", "breakout_eval_return"): (">=", 30.0),
     ("06_td3_mujoco", "hopper_eval_return"): (">=", 2500.0),
@@ -318,12 +333,30 @@ TARGETS: dict[tuple[str, str], tuple[str, float]] = {
 }
 
 
-def lesson_of(name: str) -> str:
-    """The lesson stem for ``"03"``, ``"03_ddpg_source_seeking"`` or a figure name ``"03_critic_loss"``."""
-    prefix = name.split("_", 1)[0]
-    for stem in REQUIRED_METRICS:
-        if stem == name or stem.split("_", 1)[0] == prefix:
+def lesson_of(name: str, source: Path | None = None) -> str:
+    """The lesson stem for ``"03"``, ``"03_ddpg_source_seeking"`` or a figure name ``"03_critic_loss"``.
+
+    Two lessons can share a number (``04_reward_shaping``, ``04_vision_and_safety``): a figure named in a lesson's
+    ``REQUIRED_FIGURES`` belongs to that lesson; any other figure (or GIF) to the lesson its sidecar in ``source``
+    names, when there is one; otherwise, as a bare number (``"04"``) does, to the first lesson of its number.
+    """
+    if name in REQUIRED_METRICS:
+        return name
+    stem_of_file = Path(name).stem if name.endswith((".png", ".gif", ".pt", ".json")) else name
+    for stem, figures in REQUIRED_FIGURES.items():
+        if stem_of_file in figures:
             return stem
+    prefix = name.split("_", 1)[0]
+    same_number = [stem for stem in REQUIRED_METRICS if stem.split("_", 1)[0] == prefix]
+    if len(same_number) > 1 and source is not None:
+        try:
+            owner = (read_json(Path(source) / f"{stem_of_file}.json") or {}).get("notebook")
+        except ValueError:
+            owner = None
+        if owner in same_number:
+            return owner
+    if same_number:
+        return same_number[0]
     raise KeyError(f"no lesson for {name!r}; lessons: {', '.join(REQUIRED_METRICS)}")
 
 
@@ -470,7 +503,10 @@ class ReportContext:
     def results(self, lesson: str) -> dict | None:
         stem = lesson_of(lesson)
         if stem not in self._results:
-            self._results[stem] = read_json(self.source / f"{stem}.json")
+            res = read_json(self.source / f"{stem}.json")
+            if res is None and stem in SPLIT_FROM:  # not run since the split: the numbers its parent measured
+                res = read_json(self.source / f"{SPLIT_FROM[stem]}.json")
+            self._results[stem] = res
         return self._results[stem]
 
     def value(self, lesson: str, name: str, key: str | None = None) -> Any:
@@ -529,11 +565,14 @@ class ReportContext:
         stem = lesson_of(lesson)
         prefix = stem.split("_", 1)[0] + "_"
         names = sorted(
-            p.stem for p in self.source.glob(f"{prefix}*.png") if not p.name.startswith(".") and p.stem != stem
+            p.stem
+            for p in self.source.glob(f"{prefix}*.png")
+            if not p.name.startswith(".") and p.stem != stem and lesson_of(p.stem, self.source) == stem
         )
+        gifs = [p.name for p in sorted(self.source.glob(f"{prefix}*.gif")) if lesson_of(p.name, self.source) == stem]
         shown = [self.figure(n, c) for n, c in REQUIRED_FIGURES.get(stem, {}).items()]
         shown += [self.figure(n) for n in names if n not in self.render.figures_used]
-        shown += [self.animation(p.name) for p in sorted(self.source.glob(f"{prefix}*.gif"))]
+        shown += [self.animation(name) for name in gifs]
         if not shown and not any(n.startswith(prefix) for n in self.render.figures_used):
             return f"> *No figures of `{stem}` yet.*"
         return "\n\n".join(shown)
@@ -635,10 +674,11 @@ class ReportContext:
         ddpg_04 = f"{self.metric('04', 'best_steps')} steps"
         best_04 = self.value("04", "best_algo")
         best_04 = f"{best_04.upper()} + fixes" if isinstance(best_04, str) else "best of DDPG/TD3 + fixes"
-        ddpg_04_image = f"{self.metric('04', 'image_steps')} steps"
-        image_04 = self.value("04", "image_setting")
+        vision = "04_vision_and_safety"
+        ddpg_04_image = f"{self.metric(vision, 'image_steps')} steps"
+        image_04 = self.value(vision, "image_setting")
         image_04 = image_04 if isinstance(image_04, str) else "DDPG + fixes, listing nets"
-        best_all_04 = self.value("04", "best_overall_setting")
+        best_all_04 = self.value(vision, "best_overall_setting")
         best_all_04 = best_all_04 if isinstance(best_all_04, str) else "best setting of lesson 04"
         # (task, method, this project's metric, its budget, key into SEED_RESULTS, key into ANCHORS or None)
         rows = [
@@ -652,13 +692,13 @@ class ReportContext:
              "source_seeking", None),
             ("SourceSeeking-v0, state obs.", best_04, ("04", "success_rate_state"), ddpg_04,
              "source_seeking", None),
-            ("SourceSeeking-v0, image obs.", image_04, ("04", "success_rate_image"), ddpg_04_image,
+            ("SourceSeeking-v0, image obs.", image_04, (vision, "success_rate_image"), ddpg_04_image,
              "source_seeking", None),
             ("SourceSeeking-v0", "scripted searcher", ("04", "baseline_success_rate"), "no training",
              "source_seeking_baseline", None),
-            ("SourceSeeking-v0", f"best of all: {best_all_04}", ("04", "best_overall_success_rate"), ddpg_04,
+            ("SourceSeeking-v0", f"best of all: {best_all_04}", (vision, "best_overall_success_rate"), ddpg_04,
              "source_seeking", None),
-            ("SourceSeeking-v0", "scripted searcher + safety filter", ("04", "baseline_filtered_success_rate"),
+            ("SourceSeeking-v0", "scripted searcher + safety filter", (vision, "baseline_filtered_success_rate"),
              "no training", "source_seeking_baseline", None),
         ]  # fmt: skip
         out = [
@@ -693,6 +733,12 @@ class ReportContext:
     def anchor(self, key: str) -> str:
         a = ANCHORS[key]
         return f"{a['value']} at {a['budget']} ({a['source']})"
+
+    def errata_table(self) -> str:
+        """The seeds' slips and what the course does (``seeklib.errata``, the table lesson 00 shows too)."""
+        from seeklib.errata import errata_markdown
+
+        return errata_markdown()
 
 
 def _is_rate(name: str) -> bool:
@@ -851,7 +897,8 @@ def render(
     )
     ctx = ReportContext(source, image_base)
     names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "key_results",
-                                          "provenance_table", "comparison_table", "target", "anchor")}  # fmt: skip
+                                          "provenance_table", "comparison_table", "target", "anchor",
+                                          "errata_table")}  # fmt: skip
     text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES, repo=repo_base)
     ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
     return ctx.render
@@ -1040,7 +1087,7 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
     # the figures the report uses
     for name in result.figures_used:
         try:
-            if lesson_of(name) not in checked:
+            if lesson_of(name, fig_dir) not in checked:
                 continue
         except KeyError as exc:
             problems.append(f"figure {name}: {exc.args[0]}")
@@ -1051,7 +1098,7 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
         problems += _sidecar_problems(fig_dir / f"{name}.json", f"figure {name}")
 
     for gif in result.animations_used:
-        if lesson_of(gif) not in checked:
+        if lesson_of(gif, fig_dir) not in checked:
             continue
         meta = gif_sidecar(fig_dir, gif)
         if meta is None:  # GIFs are extras: without any sidecar, a note until the full check

@@ -3,8 +3,13 @@
 * ``seed_interval(values)``: the mean over training seeds with a 95 % percentile-bootstrap interval
   (``scipy.stats.bootstrap``). With 3 seeds a bootstrap interval is coarse -- it can never be wider than
   the seeds' own range -- so the lessons print every seed's value beside it.
+* ``seed_band(curves)``: the same for learning curves, point by point (``plotting.plot_band`` draws it).
 * ``wilson_interval(successes, n)``: the binomial (Wilson score) interval of one success rate, e.g. one
   seed's rate on 100 held-out forests.
+* ``paired_sign_test(a, b)``: does A succeed on more of the *same* forests than B? The exact two-sided sign test
+  on the forests where the two differ; with one run each (0/1 per forest) it is the exact McNemar test.
+* ``intervals_overlap(a, b)``: whether two ``(low, high)`` intervals share a point (the lessons' verdicts say
+  "not shown beyond noise" when they do).
 """
 
 from __future__ import annotations
@@ -31,6 +36,29 @@ def seed_interval(values: Sequence[float], confidence: float = 0.95, seed: int =
     return mean, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
+def seed_band(
+    values: np.ndarray, confidence: float = 0.95, n_resamples: int = 2_000, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(mean, low, high)`` at every point of curves ``values`` ``(n_seeds, n_points)``: the mean over seeds and
+    a percentile-bootstrap interval of it, the seeds resampled together (one resample draws whole curves).
+
+    The pointwise version of ``seed_interval`` for learning curves. Every resampled mean is a mean of observed
+    values, so the band never leaves ``[min, max]`` of the seeds at a point (a Student-t band with 3 seeds does,
+    far: returns below the lowest seed, success rates above 1). One seed gives a zero-width band.
+    """
+    v = np.asarray(values, float)
+    if v.ndim == 1:
+        v = v[:, None]
+    mean = v.mean(axis=0)
+    if v.shape[0] < 2:
+        return mean, mean.copy(), mean.copy()
+    idx = np.random.default_rng(seed).integers(0, v.shape[0], size=(n_resamples, v.shape[0]))
+    means = v[idx].mean(axis=1)  # (n_resamples, n_points)
+    alpha = (1.0 - confidence) / 2
+    low, high = np.quantile(means, [alpha, 1.0 - alpha], axis=0)
+    return mean, low, high
+
+
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval ``(low, high)`` of a binomial proportion ``successes / n``."""
     if n <= 0:
@@ -42,6 +70,37 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def paired_sign_test(a, b) -> dict[str, float]:
+    """The exact two-sided sign test of A against B on the same forests.
+
+    ``a`` and ``b`` hold per-forest successes (0/1), shape ``(forests,)`` or ``(seeds, forests)``; with several
+    training seeds a forest's score is its mean over the seeds, so the forests -- the independent units -- are
+    what is counted. ``a_better`` / ``b_better`` count the forests where A's score is higher / lower; ties carry no
+    information and are dropped. Under "A and B are exchangeable on every forest" ``a_better`` is
+    Binomial(a_better + b_better, 1/2), and ``p_value`` is the two-sided exact binomial probability
+    (``min(1, 2 * P(X <= min(a_better, b_better)))``). With one run each this is the exact McNemar test.
+    """
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    a = a.mean(axis=0) if a.ndim == 2 else a
+    b = b.mean(axis=0) if b.ndim == 2 else b
+    if a.shape != b.shape:
+        raise ValueError(f"paired_sign_test needs the same forests for A and B; got {a.shape} and {b.shape}")
+    a_better, b_better = int(np.sum(a > b)), int(np.sum(a < b))
+    n = a_better + b_better
+    k = min(a_better, b_better)
+    p = 1.0 if n == 0 else min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n)
+    return {"forests": int(a.size), "a_better": a_better, "b_better": b_better, "ties": int(a.size - n),
+            "p_value": float(p)}  # fmt: skip
+
+
+def intervals_overlap(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Whether the intervals ``a`` and ``b`` (``(low, high)`` or ``(mean, low, high)``) share a point."""
+    lo_a, hi_a = a[-2], a[-1]
+    lo_b, hi_b = b[-2], b[-1]
+    return not (hi_a < lo_b or hi_b < lo_a)
 
 
 def format_interval(mean: float, low: float, high: float, digits: int = 1) -> str:

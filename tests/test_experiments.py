@@ -50,3 +50,35 @@ def test_grid_caches_finished_runs(tmp_path):
     expected = [last_evals(run_dir) for run_dir in runs["tiny"]]
     assert len(set(expected)) == 2, expected  # two different runs, so a mean of one of them would not pass
     assert per_seed == pytest.approx(expected) and mean == pytest.approx(np.mean(expected))
+
+
+@pytest.mark.slow  # two worker processes start (torch, pybullet): about 30 s on a loaded 2-core machine
+def test_lesson_04_runs_through_the_executor_match_the_serial_path(tmp_path):
+    """Issue 18: lesson 04's runs go through ``get_executor()``; two worker processes give, number for number,
+    what ``run_variant`` gives when called here (held-out result with its per-forest outcomes, validation
+    history, Q statistics, visits), and a finished run is not trained again."""
+    import json
+    from pathlib import Path
+
+    from seeklib.executors import LocalExecutor
+    from seeklib.experiments import source_seeking as ss
+
+    budget = {"learning_starts": 32, "total_steps": 64, "select_every": 64, "select_forests": 1,
+              "variant_forests": 1, "variant_seeds": [0, 1], "best_steps": 64, "best_select_every": 64}  # fmt: skip
+    lesson = ss.Variants(budget, tmp_path / "serial")
+    calls = [lesson.call("t", ss.FIXED_CONFIG, seed=s, record_visits=True, hidden=[16]) for s in (0, 1)]
+    serial = [ss.run_variant(**c, progress=False) for c in calls]
+    pooled_calls = [{**c, "root": tmp_path / "pool"} for c in calls]
+    pooled = ss.run_variants(pooled_calls, executor=LocalExecutor(workers=2))
+    assert all(ss.variant_finished(c) for c in pooled_calls)
+    timing = [(Path(r["run_dir"]) / "train_time.json").read_text() for r in pooled]
+    for a, b in zip(serial, pooled):
+        assert Path(a["run_dir"]).name == Path(b["run_dir"]).name
+        same = [{k: v for k, v in r["heldout"].items() if k != "wall_time_s"} for r in (a, b)]
+        assert json.dumps(same[0], sort_keys=True) == json.dumps(same[1], sort_keys=True)  # NaN included
+        assert a["selection"] == b["selection"] and a["q"] == pytest.approx(b["q"])
+        np.testing.assert_array_equal(a["visits"], b["visits"])
+    assert serial[0]["heldout"]["successes"] is not None and len(serial[0]["selection"]) == 1
+    again = ss.run_variants(pooled_calls)  # finished: nothing goes to an executor, nothing is retrained
+    assert [(Path(r["run_dir"]) / "train_time.json").read_text() for r in again] == timing
+    assert [r["heldout"] for r in again] == [r["heldout"] for r in pooled]

@@ -114,6 +114,25 @@ def test_complete_results_fill_every_number_and_pass_full_check(project):
     assert report.main(["check"]) == 0
 
 
+def test_two_lessons_of_one_number_each_show_their_own_figures(project):
+    """Lesson 04 is two notebooks: a figure belongs to the lesson whose REQUIRED_FIGURES name it, else to the one
+    its sidecar names; a bare number names the first."""
+    fig = full(project)
+    (fig / "04_extra.png").write_bytes(PNG)
+    (fig / "04_extra.json").write_text(json.dumps(sidecar("04_vision_and_safety", {})))
+    assert report.lesson_of("04") == "04_reward_shaping"
+    assert report.lesson_of("04_safety_filter") == "04_vision_and_safety"
+    assert report.lesson_of("04_ablation", fig) == "04_reward_shaping"
+    assert report.lesson_of("04_extra", fig) == "04_vision_and_safety"
+    ctx = report.ReportContext(fig, "../figures")
+    first, second = ctx.gallery("04_reward_shaping"), ctx.gallery("04_vision_and_safety")
+    assert "04_safety_filter.png" in second and "04_safety_filter.png" not in first
+    assert "04_extra.png" in second and "04_extra.png" not in first
+    assert "04_ablation.png" in first and "04_ablation.png" not in second
+    text = (project / "report" / "README.md").read_text()
+    assert "### 04 — Cameras, what still fails, and a safety filter" in text and report.MISSING not in text
+
+
 def test_missing_metric_renders_not_measured_and_fails(project):
     fig = full(project)
     write_lesson(fig, "05_d3qn_atari", drop="pong_eval_return")

@@ -368,6 +368,43 @@ def test_leaving_area_terminates(env):
     assert te and info["out_of_area"] and not info["collision"] and info["position"][2] > 5.0
 
 
+@pytest.mark.parametrize("action", [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]], ids=["ground", "ceiling"])
+def test_seed_reset_rule_flies_on_after_a_crash(action):
+    """``crash_ends_episode=False`` (seed 003, sec. 3.4): a crash neither terminates nor moves the drone on;
+    only the N steps end the episode, and the crash is reported for the step it happened in."""
+    e = SourceSeekingEnv(crash_ends_episode=False)
+    _, info = e.reset(seed=0)
+    n, crashes, infos = info["max_steps"], 0, []
+    for t in range(1, n + 1):
+        before = np.array(e._pos)
+        _, r, te, tr, info = e.step(np.array(action, dtype=np.float32))
+        infos.append(info)
+        assert not te and tr == (t == n)
+        if info["collision"] or info["out_of_area"]:
+            crashes += 1
+            assert np.array_equal(info["position"], before) and np.array_equal(info["velocity"], np.zeros(3))
+    assert crashes >= 3  # it keeps pushing into the ground / through the ceiling, and is held back each time
+    assert all(0.0 < i["position"][2] <= 5.0 for i in infos)
+    e.close()
+    # the default rule ends the same flight at its first crash
+    d = SourceSeekingEnv()
+    d.reset(seed=0)
+    steps, te = 0, False
+    while not te and steps < n:
+        _, _, te, tr, info = d.step(np.array(action, dtype=np.float32))
+        steps += 1
+    assert te and (info["collision"] or info["out_of_area"]) and steps < n
+    d.close()
+
+
+def test_seed_reset_rule_still_ends_on_success():
+    e = SourceSeekingEnv(tree_density=0.0, crash_ends_episode=False)
+    e.reset(seed=11)
+    _, _, te, tr, info = fly_to(e, e.forest.source + np.array([0, 0, 1.8]), speed=0.5)
+    assert te and not tr and info["is_success"]
+    e.close()
+
+
 def test_success_on_reaching_source():
     e = SourceSeekingEnv(tree_density=0.0)
     e.reset(seed=11)

@@ -495,18 +495,54 @@ def value_estimate_bias(
     }
 
 
-def record_frames(agent: TD3Agent, env: gym.Env, max_frames: int = 300, every: int = 2, seed: int = 3_000_000):
+def follow_camera(env: gym.Env) -> bool:
+    """Point MuJoCo's render camera at the body gymnasium's camera config means it to track.
+
+    gymnasium's MuJoCo envs name a ``trackbodyid`` (Hopper's torso) but render with a *free* camera whose
+    ``lookat`` stays where it started, so an agent that travels -- Hopper hops away forward -- leaves the frame.
+    Moving ``lookat`` to that body before each frame keeps it in the middle. Returns False (and does nothing)
+    for an env without a MuJoCo viewer yet (call ``env.render()`` once first) or without a tracked body.
+    """
+    u = env.unwrapped
+    renderer = getattr(u, "mujoco_renderer", None)
+    viewer = getattr(renderer, "viewer", None)
+    body = (getattr(renderer, "default_cam_config", None) or {}).get("trackbodyid")
+    if viewer is None or body is None or body < 0:
+        return False
+    viewer.cam.lookat[:] = u.data.xpos[body]
+    return True
+
+
+def record_frames(
+    agent: TD3Agent,
+    env: gym.Env,
+    max_frames: int = 300,
+    every: int = 2,
+    seed: int = 3_000_000,
+    info: dict | None = None,
+):
     """RGB frames ``(H, W, 3)`` of one noise-free episode of ``env`` (made with ``render_mode="rgb_array"``),
-    one every ``every`` steps, at most ``max_frames``; also returns the episode return."""
+    one every ``every`` steps, at most ``max_frames``, the camera following the agent (``follow_camera``); also
+    returns the return of the steps flown. The episode stops at ``max_frames`` frames, so its return is that of
+    a capped episode, not an evaluation; ``info`` (a dict), if given, receives ``steps`` (flown), ``max_steps``
+    (the cap, ``(max_frames - 1) * every``) and ``capped`` (whether the cap, not the env, ended it)."""
+
+    def frame():
+        follow_camera(env)
+        return env.render()
+
     obs, _ = env.reset(seed=seed)
-    frames, ret, t, done = [env.render()], 0.0, 0, False
+    env.render()  # creates the MuJoCo viewer, whose camera follow_camera moves
+    frames, ret, t, done = [frame()], 0.0, 0, False
     while not done and len(frames) < max_frames:
         obs, r, terminated, truncated, _ = env.step(agent.act(obs, explore=False))
         ret += float(r)
         t += 1
         done = terminated or truncated
         if t % every == 0:
-            frames.append(env.render())
+            frames.append(frame())
+    if info is not None:
+        info.update(steps=t, max_steps=(max_frames - 1) * every, capped=not done)
     return frames, ret
 
 

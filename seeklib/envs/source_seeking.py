@@ -140,6 +140,13 @@ class SourceSeekingEnv(gym.Env):
     (max_speed * dt))`` steps, ``d_0`` the initial distance (section 3.4: N set by the initial distance);
     ``horizon_factor = 4`` gives four times the steps of a straight flight at full speed.
 
+    ``crash_ends_episode=False`` is seed 003's rule instead (section 3.4: "the episode is reset every N
+    steps"): only success or the N steps end an episode. A collision or leaving the area stops the drone
+    where it was before that step (position kept, velocity zero); ``info["collision"]`` /
+    ``info["out_of_area"]`` report it for that step, and the ``"shaped"`` reward charges its crash cost
+    for it. The seed's rewards carry no crash term, so under this rule a crash is no longer a way out of
+    the negative rewards of eq. 6.
+
     ``info`` (after ``reset`` and every ``step``): ``distance`` (m), ``distance_start`` (m), ``d_max`` (m),
     ``signal`` (eq. 7, noise-free), ``signal_measured`` (what the sensor read), ``is_success``,
     ``collision``, ``out_of_area``, ``position`` (3,), ``velocity`` (3,), ``yaw``, ``step``, ``max_steps``,
@@ -184,6 +191,7 @@ class SourceSeekingEnv(gym.Env):
     ``ceiling``              5.0      flight ceiling (m); above it counts as leaving the area
     ``success_radius``       3.0      success when ``d`` is at most this (m)
     ``horizon_factor``       4.0      N = ceil(horizon_factor * d_0 / (max_speed dt))
+    ``crash_ends_episode``   True     a collision or leaving the area terminates (False: the seed's rule)
     ``signal_noise``         0.0      relative std of the sensor noise
     ``alpha``                0.01     eq. 8
     ``image_size``           64       camera frames are ``image_size`` x ``image_size``
@@ -223,6 +231,7 @@ class SourceSeekingEnv(gym.Env):
         ceiling: float = 5.0,
         success_radius: float = 3.0,
         horizon_factor: float = 4.0,
+        crash_ends_episode: bool = True,
         signal_noise: float = 0.0,
         alpha: float = R.ALPHA,
         image_size: int = 64,
@@ -275,6 +284,7 @@ class SourceSeekingEnv(gym.Env):
         self.ceiling = float(ceiling)
         self.success_radius = float(success_radius)
         self.horizon_factor = float(horizon_factor)
+        self.crash_ends_episode = bool(crash_ends_episode)
         self.signal_noise = float(signal_noise)
         self.alpha = float(alpha)
         self.image_size = int(image_size)
@@ -432,15 +442,18 @@ class SourceSeekingEnv(gym.Env):
                     break
         if not collision:
             pb.resetBasePositionAndOrientation(drone, self._pos, yaw_quaternion(self._yaw), physicsClientId=cid)
+        half = self.forest_size / 2
+        out = abs(self._pos[0]) > half or abs(self._pos[1]) > half or self._pos[2] > self.ceiling
+        if (collision or out) and not self.crash_ends_episode:  # the seed's rule: stop where it was, fly on
+            self._pos, self._vel = list(start_pos), [0.0, 0.0, 0.0]
+            pb.resetBasePositionAndOrientation(drone, self._pos, yaw_quaternion(self._yaw), physicsClientId=cid)
         self._steps += 1
         pos = self._pos
         self._trajectory.append(list(pos))
         d = math.dist(pos, self._source)
         self._d = d
-        half = self.forest_size / 2
-        out = abs(pos[0]) > half or abs(pos[1]) > half or pos[2] > self.ceiling
         success = d <= self.success_radius and not collision
-        terminated = success or collision or out
+        terminated = success or ((collision or out) and self.crash_ends_episode)
         truncated = (not terminated) and self._steps >= self.max_steps
         self._collision, self._out, self._success = collision, out, success
 

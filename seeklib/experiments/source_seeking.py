@@ -197,6 +197,7 @@ def held_out_success(
     ``eval_return_mean``, ``eval_return_std`` and ``eval_length_mean``, and with ``env_kwargs["safety_filter"]``
     ``filter_intervention_rate``, the fraction of steps at which ``SafetyFilter`` changed the policy's horizontal
     command (avoidance, geofence), and ``filter_any_rate``, the fraction at which it changed any part of it.
+    ``successes`` lists the 0/1 outcome of each forest in order, for paired tests (``seeklib.stats``).
     ``seed`` replaces ``HELD_OUT_SEED`` (``VALIDATION_SEED`` for model selection).
     """
     from seeklib.envs.baselines import evaluate_policy
@@ -223,6 +224,7 @@ def held_out_success(
         eval_return_std=float(np.std(returns)),
         eval_length_mean=float(res.mean_steps),
         forests=forests,
+        successes=[int(e["success"]) for e in res.episodes],
     )
     return out
 
@@ -235,12 +237,14 @@ def held_out_cached(
     forests: int = 100,
     env_kwargs: dict | None = None,
     checkpoint: str = "best.pt",
+    seed: int | None = None,
 ) -> dict[str, float]:
     """``held_out_success`` of a run's ``checkpoint``, reloaded with ``load_agent``, under ``env_kwargs``.
 
     For measuring a trained policy in another setting than it was trained in (behind ``SafetyFilter``, say).
     Cached in ``run_dir/heldout_env.json`` under the setting and the checkpoint's SHA-256, so a retrained run is
-    measured again and a finished one is not.
+    measured again and a finished one is not. ``seed=VALIDATION_SEED`` measures it on the validation forests
+    instead (for choosing among settings; the held-out forests are left for the final numbers).
     """
     import hashlib
     import json
@@ -250,13 +254,16 @@ def held_out_cached(
 
     path = Path(run_dir) / checkpoint
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    key = json.dumps({"ckpt": digest, "forests": forests, "obs_mode": obs_mode, "reward": reward,
-                      "env": env_kwargs or {}}, sort_keys=True)  # fmt: skip
+    spec = {"ckpt": digest, "forests": forests, "obs_mode": obs_mode, "reward": reward, "env": env_kwargs or {}}
+    if seed is not None:  # left out for the held-out forests, so the keys of earlier measurements still match
+        spec["seed"] = seed
+    key = json.dumps(spec, sort_keys=True)
     cache_path = Path(run_dir) / "heldout_env.json"
     cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
-    if key not in cache:
+    if "successes" not in cache.get(key, {}):  # measured before per-forest outcomes were kept: measure again
         agent = load_agent(path, device="cpu")
-        cache[key] = held_out_success(agent, obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs)
+        cache[key] = held_out_success(agent, obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs,
+                                      seed=seed)  # fmt: skip
         _write_json(cache_path, cache)
     return cache[key]
 
@@ -280,7 +287,7 @@ def baseline_success(forests: int = 100, reward: str = "shaped", env_kwargs: dic
         shield = _find_wrapper(env, SafetyFilter)
     finally:
         env.close()
-    out = {**res.summary(), "forests": forests}
+    out = {**res.summary(), "forests": forests, "successes": [int(e["success"]) for e in res.episodes]}
     if shield is not None:
         out["filter_intervention_rate"] = shield.horizontal_interventions / max(shield.steps, 1)
         out["filter_any_rate"] = shield.interventions / max(shield.steps, 1)
@@ -289,8 +296,17 @@ def baseline_success(forests: int = 100, reward: str = "shaped", env_kwargs: dic
 
 @torch.no_grad()
 def q_magnitudes(agent, n: int = 1024) -> dict[str, float]:
-    """Statistics of ``q(s, mu(s))`` on ``n`` replayed states, and of the replayed rewards."""
-    batch = agent.buffer.sample(min(n, len(agent.buffer))).to_torch(agent.device)
+    """Statistics of ``q(s, mu(s))`` on ``n`` replayed states, and of the replayed rewards.
+
+    The states are drawn by a generator of their own (seed 0), so the numbers do not depend on where the buffer's
+    sampling generator stood (a run trained here and the same run reloaded from its checkpoint agree).
+    """
+    buffer = agent.buffer
+    own, buffer.rng = buffer.rng, np.random.default_rng(0)
+    try:
+        batch = buffer.sample(min(n, len(buffer))).to_torch(agent.device)
+    finally:
+        buffer.rng = own
     q = agent.critic(batch.obs, agent.actor(batch.obs))
     return {
         "q_mean": float(q.mean()),
@@ -351,6 +367,28 @@ def runs_dir(profile: str, notebook: str) -> Path:
     return lesson_runs(notebook, profile)
 
 
+def variant_dir(
+    name: str,
+    config: dict,
+    *,
+    root: Path,
+    seed: int = 0,
+    reward: str = "shaped",
+    obs_mode: str = "state",
+    algo: str = "ddpg",
+    env_kwargs: dict | None = None,
+    select_every: int = 0,
+    select_forests: int = 20,
+) -> Path:
+    """``root/<name>_s<seed>-<hash>``: the run directory of ``run_variant``, named by everything the run computes
+    (not its step budget, so a longer budget resumes it)."""
+    from seeklib.runs import spec_hash
+
+    spec = {"config": config, "algo": algo, "obs_mode": obs_mode, "reward": reward, "env_kwargs": env_kwargs or {},
+            "seed": seed, "select_every": select_every, "select_forests": select_forests}  # fmt: skip
+    return Path(root) / f"{name}_s{seed}-{spec_hash(spec)}"
+
+
 def run_variant(
     name: str,
     config: dict,
@@ -386,12 +424,9 @@ def run_variant(
     import json
 
     from seeklib.checkpoint import load_checkpoint
-    from seeklib.runs import spec_hash
 
-    # the directory is named by everything the run computes (not its step budget, so a longer budget resumes it)
-    spec = {"config": config, "algo": algo, "obs_mode": obs_mode, "reward": reward, "env_kwargs": env_kwargs or {},
-            "seed": seed, "select_every": select_every, "select_forests": select_forests}  # fmt: skip
-    run_dir = Path(root) / f"{name}_s{seed}-{spec_hash(spec)}"
+    run_dir = variant_dir(name, config, root=root, seed=seed, reward=reward, obs_mode=obs_mode, algo=algo,
+                          env_kwargs=env_kwargs, select_every=select_every, select_forests=select_forests)  # fmt: skip
     kw = dict(config=config, run_dir=run_dir, seed=seed, obs_mode=obs_mode, reward=reward, algo=algo,
               record_visits=record_visits, env_kwargs=env_kwargs, resume=True, progress=progress)  # fmt: skip
     selection: list = []
@@ -418,7 +453,7 @@ def run_variant(
     cache = run_dir / "heldout.json"
     key = f"{forests}:{total_steps}:{select_every}"
     cached = json.loads(cache.read_text()) if cache.exists() else {}
-    if key not in cached:
+    if "successes" not in cached.get(key, {}):  # measured before per-forest outcomes were kept: measure again
         cached[key] = held_out_success(
             out["agent"], obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs
         )
@@ -427,3 +462,428 @@ def run_variant(
     out["q"] = q_magnitudes(out["agent"]) if len(getattr(out["agent"], "buffer", [])) > 1 else {}
     out.update(name=name, seed=seed)
     return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Lesson 04's grids of runs, through the run executor (``seeklib.executors``: local processes or Ray)
+# --------------------------------------------------------------------------------------------------
+def variant_finished(call: dict) -> bool:
+    """Whether ``run_variant(**call)`` would only load: its run finished and was measured on its forests."""
+    import json
+
+    cache = _dir_of(call) / "heldout.json"
+    key = f"{call.get('forests', 20)}:{call['total_steps']}:{call.get('select_every', 0)}"
+    try:
+        return "successes" in json.loads(cache.read_text()).get(key, {})
+    except (OSError, ValueError):
+        return False
+
+
+def _train_variant(call: dict) -> str:
+    """One run of a grid on a worker (a process of this machine or a Ray task): train and measure it, return
+    its run directory. Module-level, so every backend can pickle it."""
+    import seeklib  # noqa: F401  (registers the environments in a fresh worker process)
+
+    return run_variant(**{**call, "progress": False})["run_dir"]
+
+
+def _run_variant_here(call: dict) -> dict[str, Any]:
+    """``run_variant(**call)`` for the one-process local executor: it runs in this process, so the run (agent
+    included) comes back as it is and need not be reloaded from its run directory."""
+    return run_variant(**{**call, "progress": False})
+
+
+def run_variants(
+    calls: list[dict], *, workers: int = 1, backend: str | None = None, executor=None
+) -> list[dict[str, Any]]:
+    """``run_variant(**call)`` for every call, the trainings spread over ``seeklib.executors.get_executor()``.
+
+    The calls whose run is not finished yet go to the executor (``$SEEKLIB_BACKEND``: ``local`` runs them in this
+    process, or in ``workers`` processes; ``ray`` as Ray tasks), which prints its one line first; each trains and
+    measures its run into its run directory. Then every other call is made here, where it only loads, so the
+    returned dicts (the agent included) are those of the serial path, number for number (the one-process local
+    executor hands its runs back as they are). A run that fails does not stop the others; ``RunFailedError``
+    lists the failures once all have finished.
+    """
+    from seeklib.executors import RunFailedError, backend_setting, get_executor
+
+    calls = [{**c, "root": Path(c["root"]).resolve()} for c in calls]  # absolute: a worker's folder may differ
+    todo: dict[Path, dict] = {}
+    for c in calls:
+        if not variant_finished(c):
+            todo.setdefault(_dir_of(c), c)  # one training per run directory
+    if todo:
+        if executor is None:
+            name = backend_setting(backend)
+            executor = get_executor(name, workers=workers if name == "local" else None)
+        print(executor.describe(), f"-- {len(todo)} run(s) to train", flush=True)
+        here = executor.name == "local" and getattr(executor, "workers", 1) == 1
+        results = executor.map(_run_variant_here if here else _train_variant, list(todo.values()))
+        failures = [r for r in results if r.status == "failed"]
+        if failures:
+            raise RunFailedError(failures, total=len(results))
+        if here:  # the runs just trained, as they came back (a later call for the same run only loads it)
+            done = {d: r.value for d, r in zip(todo, results)}
+            trained = {id(c) for c in todo.values()}
+            return [done[_dir_of(c)] if id(c) in trained else run_variant(**{**c, "progress": False}) for c in calls]
+    return [run_variant(**{**c, "progress": False}) for c in calls]
+
+
+def _dir_of(call: dict) -> Path:
+    keys = ("name", "config", "root", "seed", "reward", "obs_mode", "algo", "env_kwargs", "select_every",
+            "select_forests")  # fmt: skip
+    return variant_dir(**{k: call[k] for k in keys if k in call})
+
+
+class Variants:
+    """Lesson 04's runs under one budget ``B``: ``call`` turns a setting into ``run_variant``'s arguments, ``run``
+    trains the missing ones through the executor and returns every run (``run_variants``).
+
+    ``call(name, base, ...)``: ``base`` with ``overrides`` and the budget's ``learning_starts``; the fixed settings
+    (``FIXED_CONFIG``, ``TD3_FIXED_CONFIG``) observe ``FIXED_ENV`` (the gradient feature) unless ``env`` says
+    otherwise, the seed's setting observes the plain state. ``long`` trains ``best_steps`` with a validation
+    check every ``best_select_every`` steps, else ``total_steps`` and ``select_every``; ``forests`` held-out
+    forests (default ``variant_forests``).
+    """
+
+    def __init__(self, budget: dict, root: str | Path, *, workers: int | None = None, backend: str | None = None):
+        self.B = budget
+        self.root = Path(root)
+        self.workers = int(workers or budget.get("workers", 1))
+        self.backend = backend
+
+    def call(self, name: str, base: dict, *, seed: int = 0, reward: str = "shaped", record_visits: bool = False,
+             algo: str = "ddpg", forests: int | None = None, env: dict | None = None, long: bool = False,
+             obs_mode: str = "state", total_steps: int | None = None, select_every: int | None = None,
+             **overrides) -> dict:  # fmt: skip
+        B = self.B
+        fixed = base is FIXED_CONFIG or base is TD3_FIXED_CONFIG
+        env = (FIXED_ENV if fixed else {}) if env is None else env
+        return {
+            "name": name,
+            "config": {**base, "learning_starts": B["learning_starts"], **overrides},
+            "root": self.root,
+            "total_steps": total_steps or (B["best_steps"] if long else B["total_steps"]),
+            "seed": seed,
+            "reward": reward,
+            "obs_mode": obs_mode,
+            "algo": algo,
+            "forests": forests or B["variant_forests"],
+            "record_visits": record_visits,
+            "env_kwargs": env,
+            "select_every": (B["best_select_every"] if long else B["select_every"]) if select_every is None
+            else select_every,
+            "select_forests": B["select_forests"],
+        }  # fmt: skip
+
+    def run(self, calls: list[dict]) -> list[dict]:
+        return run_variants(calls, workers=self.workers, backend=self.backend)
+
+    def settings(self, settings: dict[str, tuple[str, dict, dict]], seeds=None) -> dict[str, list[dict]]:
+        """``{label: (name, base, call kwargs)}`` -> ``{label: [run per seed]}``, every run in one batch (so the
+        executor can run them side by side); ``seeds`` default to the budget's ``variant_seeds``."""
+        seeds = list(self.B["variant_seeds"] if seeds is None else seeds)
+        calls = [self.call(name, base, seed=s, **kw) for name, base, kw in settings.values() for s in seeds]
+        runs = self.run(calls)
+        return {label: runs[i * len(seeds) : (i + 1) * len(seeds)] for i, label in enumerate(settings)}
+
+
+# --------------------------------------------------------------------------------------------------
+# Honest comparisons: intervals over seeds, a binomial interval per seed, a paired test on the same forests
+# --------------------------------------------------------------------------------------------------
+def rate_stats(results: list[dict], metric: str = "success_rate") -> dict[str, Any]:
+    """A rate over runs (one ``held_out_success`` result per training seed): the mean with its 95 % bootstrap
+    interval over seeds (``seeklib.stats.seed_interval``) and each seed's Wilson interval on its forests.
+
+    With a single run (one seed, or the deterministic scripted searcher) the interval is that run's Wilson
+    interval, the only uncertainty there is to state; ``interval`` says which kind it is.
+    """
+    from seeklib.stats import seed_interval, wilson_interval
+
+    per_seed = [float(r[metric]) for r in results]
+    forests = [int(r.get("forests") or len(r.get("successes", []))) for r in results]
+    wilson = [list(wilson_interval(round(v * n), n)) for v, n in zip(per_seed, forests)]
+    mean, low, high = seed_interval(per_seed)
+    kind = f"95 % bootstrap over {len(results)} seeds"
+    if len(results) == 1:
+        low, high = wilson[0]
+        kind = f"95 % Wilson interval on {forests[0]} forests (one run)"
+    return {"mean": mean, "low": low, "high": high, "per_seed": per_seed, "wilson_per_seed": wilson,
+            "seeds": len(results), "forests": forests[0] if forests else 0, "interval": kind}  # fmt: skip
+
+
+def fmt_rate(st: dict) -> str:
+    """``"70 % [60 %, 80 %] (3 seeds: 70 %, 60 %, 80 %; 100 forests)"``."""
+    each = ", ".join(f"{100 * v:.0f} %" for v in st["per_seed"])
+    seeds = f"{st['seeds']} seed{'s' if st['seeds'] != 1 else ''}"
+    forests = f"{st['forests']} forest{'s' if st['forests'] != 1 else ''}"
+    return f"{100 * st['mean']:.0f} % [{100 * st['low']:.0f} %, {100 * st['high']:.0f} %] ({seeds}: {each}; {forests})"
+
+
+def compare(label_a: str, a: list[dict], label_b: str, b: list[dict], alpha: float = 0.05) -> dict[str, Any]:
+    """A against B, each a list of ``held_out_success`` results (one per seed) on the same forests.
+
+    ``verdict`` is a sentence with the numbers filled in. A claim that one *beats* the other needs both: their
+    intervals (``rate_stats``) do not overlap, and the paired sign test on the same forests
+    (``seeklib.stats.paired_sign_test``; with one run each the exact McNemar test) has ``p < alpha``.
+    """
+    from seeklib.stats import intervals_overlap, paired_sign_test
+
+    sa, sb = rate_stats(a), rate_stats(b)
+    test = paired_sign_test([r["successes"] for r in a], [r["successes"] for r in b])
+    overlap = intervals_overlap((sa["low"], sa["high"]), (sb["low"], sb["high"]))
+    p = test["p_value"]
+    tested = (f"paired sign test on the same {test['forests']} forests: {label_a} better on {test['a_better']}, "
+              f"{label_b} on {test['b_better']}, p = {p:.2g}")  # fmt: skip
+    if not overlap and p < alpha:
+        win, lose = (label_a, label_b) if sa["mean"] > sb["mean"] else (label_b, label_a)
+        verdict = f"{win} beats {lose}: the intervals do not overlap and the {tested}."
+        winner = win
+    elif not overlap:
+        verdict = f"the intervals do not overlap, but the {tested}, not below {alpha}: no claim either way."
+        winner = None
+    else:
+        verdict = f"the intervals overlap: the difference is not shown beyond noise ({tested})."
+        winner = None
+    text = f"{label_a} {fmt_rate(sa)} against {label_b} {fmt_rate(sb)}: {verdict}"
+    return {"a": label_a, "b": label_b, "stats_a": sa, "stats_b": sb, "test": test, "overlap": overlap,
+            "winner": winner, "verdict": text}  # fmt: skip
+
+
+def validation_score(run: dict) -> float:
+    """A run's validation success: the score of its selected checkpoint on the validation forests (the best of its
+    ``SelectBest`` history), never a held-out number."""
+    if not run.get("selection"):
+        raise ValueError(f"run {run.get('name')} seed {run.get('seed')} has no validation history (select_every=0)")
+    return float(max(run["selection"], key=lambda h: tuple(h[1:]))[1])
+
+
+def choose_on_validation(candidates: dict[str, list[dict]], what: str) -> tuple[str, dict]:
+    """The candidate with the highest mean validation success over its runs (ties: the first listed, the simplest);
+    returns ``(label, record)``, the record saying what was chosen, on which forests and from which scores."""
+    scores = {k: [validation_score(r) for r in rs] for k, rs in candidates.items()}
+    order = list(candidates)
+    best = max(order, key=lambda k: (float(np.mean(scores[k])), -order.index(k)))
+    return best, {"what": what, "chosen": best, "by": "mean validation success over seeds",
+                  "validation_success": {k: v for k, v in scores.items()}}  # fmt: skip
+
+
+def choose_run(runs: list[dict], what: str) -> tuple[dict, dict]:
+    """The run (seed) whose selected checkpoint scored best on the validation forests (ties: the first listed), and
+    the record of that choice."""
+    best = max(runs, key=validation_score)
+    return best, {"what": what, "chosen": f"seed {best['seed']}", "by": "validation success of its selected checkpoint",
+                  "validation_success": {f"seed {r['seed']}": validation_score(r) for r in runs}}  # fmt: skip
+
+
+def rate_table(runs: dict[str, list[dict]], vs: dict[str, dict] | None = None) -> list[dict]:
+    """One row per setting of ``{label: [run per seed]}``: held-out success (mean over seeds, its interval, every
+    seed), mean validation success, mean held-out return, the critic's mean largest |Q|, and with ``vs``
+    (``{label: compare(...)}``) the paired test's p-value."""
+    rows = []
+    for label, rs in runs.items():
+        st = rate_stats([r["heldout"] for r in rs])
+        val = [validation_score(r) for r in rs if r.get("selection")]
+        row = {"setting": label, "success_rate": st["mean"], "success_low": st["low"], "success_high": st["high"],
+               "success_per_seed": st["per_seed"], "validation_success": float(np.mean(val)) if val else None,
+               "return": float(np.mean([r["heldout"]["eval_return_mean"] for r in rs])),
+               "q_abs_max": float(np.mean([r["q"].get("q_abs_max", np.nan) for r in rs]))}  # fmt: skip
+        if vs is not None:
+            row["p_value"] = vs[label]["test"]["p_value"] if label in vs else None
+        rows.append(row)
+    return rows
+
+
+def selection_set(budget: dict, choices: list[dict], seeds: dict[str, list[int]]) -> dict[str, Any]:
+    """What ``figures/NN.json`` records about model selection: which forests chose, which were the test, and each
+    choice with the validation scores it was made from."""
+    return {
+        "validation_forests": {"first_seed": VALIDATION_SEED, "count": budget["select_forests"],
+                               "used_for": "every checkpoint, setting and algorithm choice"},
+        "held_out_forests": {"first_seed": HELD_OUT_SEED, "count": budget["eval_forests"],
+                             "used_for": "the final numbers only, measured once per policy"},
+        "training_seeds": {k: list(v) for k, v in seeds.items()},
+        "choices": choices,
+    }  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------------
+# Lesson 04's figures (drawn here so the lessons' cells stay short; saved by the lessons through savefig)
+# --------------------------------------------------------------------------------------------------
+def visitation_figure(visits: dict[str, np.ndarray], edges: list[int]):
+    """One row per run, one panel per quarter of training: log-density of positions in the source-aligned frame
+    (start at (0, 0), source at (1, 0), unit = start distance), with a colour bar and labelled axes."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(visits), len(edges) - 1, figsize=(13, 3.4 * len(visits) + 0.4), sharex=True,
+                             sharey=True, squeeze=False, layout="constrained")  # fmt: skip
+    vmax = 0.0
+    images = []
+    for row, (label, v) in zip(axes, visits.items()):
+        hists, extent = visitation_maps(v, edges)
+        for ax, h, lo, hi in zip(row, hists, edges[:-1], edges[1:]):
+            density = np.log10(np.maximum(h, 1e-5))  # fraction of the window's positions per bin, log scale
+            images.append(ax.imshow(density, origin="lower", extent=extent, cmap="magma", vmin=-5))
+            vmax = max(vmax, float(density.max()))
+            ax.plot([0], [0], "c^", label="start")
+            ax.plot([1], [0], "g*", ms=12, label="person")
+            ax.set_title(f"{label}\nsteps {lo:,}-{hi:,}", fontsize=8)
+        row[0].set_ylabel("across the start→person axis (d₀)")
+    for im in images:
+        im.set_clim(-5, vmax)
+    for ax in axes[-1]:
+        ax.set_xlabel("along the start→person axis (d₀)")
+    axes[0][0].legend(fontsize=7, loc="upper left")
+    fig.colorbar(images[0], ax=axes, shrink=0.8, label="log₁₀ fraction of the window's positions per bin")
+    return fig
+
+
+def lr_grid_figure(rows: list[dict], grid: list[float], title: str):
+    """Held-out success over actor (rows) and critic (columns) learning rates: the mean over seeds as colour, the
+    mean and its interval written in each cell. ``rows`` hold ``actor_lr``, ``critic_lr`` and ``rate_table``'s
+    columns."""
+    import matplotlib.pyplot as plt
+
+    values = np.full((len(grid), len(grid)), np.nan)
+    fig, ax = plt.subplots(figsize=(4.8, 3.9))
+    for row in rows:
+        i, j = grid.index(row["actor_lr"]), grid.index(row["critic_lr"])
+        values[i, j] = row["success_rate"]
+        ax.text(j, i, f"{row['success_rate']:.2f}\n[{row['success_low']:.2f}, {row['success_high']:.2f}]",
+                ha="center", va="center", color="w", fontsize=8)  # fmt: skip
+    im = ax.imshow(values, origin="lower", cmap="viridis", vmin=0, vmax=1)
+    ax.set_xticks(range(len(grid)), [f"{g:g}" for g in grid])
+    ax.set_yticks(range(len(grid)), [f"{g:g}" for g in grid])
+    ax.set(xlabel="critic lr", ylabel="actor lr", title=title)
+    fig.colorbar(im, label="held-out success (mean over seeds)")
+    return fig
+
+
+def rate_bars(ax, rows: list[dict], xlabel: str) -> None:
+    """Horizontal bars of success rates, one per row ``{"label", "stats"}`` (``rate_stats``): the mean, its
+    interval as an error bar, each seed as a dot, and the value written beside the bar (so 0 % shows)."""
+    y = np.arange(len(rows))
+    means = np.array([r["stats"]["mean"] for r in rows])
+    err = np.array([[r["stats"]["mean"] - r["stats"]["low"], r["stats"]["high"] - r["stats"]["mean"]] for r in rows])
+    ax.barh(y, means, color=["C0"] + ["C1"] * (len(rows) - 1))
+    ax.errorbar(means, y, xerr=np.clip(err.T, 0, None), fmt="none", color="k", capsize=3)
+    for yi, r in zip(y, rows):
+        ax.plot(r["stats"]["per_seed"], [yi] * len(r["stats"]["per_seed"]), "k.", ms=4)
+        ax.annotate(f"{100 * r['stats']['mean']:.0f} %", (max(r["stats"]["high"], 0.0), yi), xytext=(4, 0),
+                    textcoords="offset points", va="center", fontsize=8)  # fmt: skip
+    ax.set_yticks(y, [r["label"] for r in rows])
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1.12)
+    ax.set_xlabel(xlabel)
+
+
+def reward_decomposition(agent, episodes: int, seed: int = VALIDATION_SEED) -> dict[str, float]:
+    """Eq. 17's return of the noise-free ``agent`` split into its terms, per episode, averaged over ``episodes``
+    forests ``seed + i`` (the validation forests by default: a diagnostic, not a final number).
+
+    ``cos_term_sum`` sums ``0.5 cos(P, v)``, ``distance_term_sum`` sums ``-d / d_max``; ``progress_m`` is how much
+    closer the drone ended than it started, ``mean_speed`` its mean horizontal speed (m/s).
+    """
+    env = env_factory("state", "eq17", **FIXED_ENV)(train=False)
+    rows = []
+    try:
+        for i in range(episodes):
+            obs, info = env.reset(seed=seed + i)
+            d0, done, cos_sum, dist_sum, n, speed = info["distance"], False, 0.0, 0.0, 0, 0.0
+            while not done:
+                obs, _, te, tr, info = env.step(agent.act(obs, explore=False))
+                t = info["reward_terms"]
+                cos_sum += 0.5 * t["directional"]
+                dist_sum += -t["d_over_dmax"]
+                speed += float(np.linalg.norm(info["velocity"][:2]))
+                n += 1
+                done = te or tr
+            rows.append({"cos_term_sum": cos_sum, "distance_term_sum": dist_sum, "steps": n,
+                         "progress_m": d0 - info["distance"], "mean_speed": speed / n,
+                         "success": float(info["is_success"])})  # fmt: skip
+    finally:
+        env.close()
+    return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+
+
+#: Where a failure ends an episode, as ``held_out_success`` reports it.
+RATES = ("success_rate", "collision_rate", "out_of_area_rate", "timeout_rate")
+
+
+def outcome_rows(runs: dict[str, list[dict]], **extra) -> list[dict]:
+    """One row per (setting, seed): how its held-out episodes ended."""
+    return [{"setting": k, **extra, "seed": r["seed"], **{m: r["heldout"][m] for m in RATES}}
+            for k, rs in runs.items() for r in rs]  # fmt: skip
+
+
+def filter_rows(settings: list[dict], filters: dict[str, Any], *, forests: int, validation_forests: int) -> list[dict]:
+    """Every trained policy of ``settings`` flown behind every filter of ``filters``, on the held-out forests (the
+    numbers) and on the validation forests (what chooses among them).
+
+    ``settings``: ``{"setting", "runs", "obs_mode", "env_kwargs"}`` (the observation without a filter) and
+    optionally ``"trained_env"`` (the options the runs were trained with, filter included, when not
+    ``env_kwargs``); ``filters``: ``{name: SafetyFilter options or None}``. A policy flown as it was trained
+    reuses its run's own measurements (held-out result, validation history); any other pairing is measured once
+    and cached (``held_out_cached``). Each row holds the rates, ``intervention_rate`` / ``any_change_rate``,
+    ``validation_success`` and the full held-out result under ``heldout`` (per-forest outcomes for paired tests).
+    """
+    rows = []
+    for s in settings:
+        trained_env = s.get("trained_env", s["env_kwargs"])
+        for r in s["runs"]:
+            for name, shield in filters.items():
+                kw = s["env_kwargs"] if shield is None else {**s["env_kwargs"], "safety_filter": shield}
+                if kw == trained_env:
+                    held, val = r["heldout"], validation_score(r)
+                else:
+                    held = held_out_cached(r["run_dir"], obs_mode=s["obs_mode"], forests=forests, env_kwargs=kw)
+                    val = held_out_cached(r["run_dir"], obs_mode=s["obs_mode"], forests=validation_forests,
+                                          env_kwargs=kw, seed=VALIDATION_SEED)["success_rate"]  # fmt: skip
+                rows.append({"setting": s["setting"], "filter": name, "seed": r["seed"], **{m: held[m] for m in RATES},
+                             "intervention_rate": held.get("filter_intervention_rate", 0.0),
+                             "any_change_rate": held.get("filter_any_rate", 0.0), "validation_success": float(val),
+                             "run_dir": r["run_dir"], "obs_mode": s["obs_mode"], "env_kwargs": kw,
+                             "heldout": held})  # fmt: skip
+    return rows
+
+
+def safety_filter_figure(filter_df, baseline: dict, searcher_filtered: dict, forests: int, filters: list[str]):
+    """Left: held-out success of every setting behind each filter (bars: mean over seeds, dots: seeds, the value
+    written above), with the scripted searcher alone and behind the same filter; right: how the rest failed."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
+    settings_order = list(dict.fromkeys(filter_df["setting"]))
+    colors = dict(zip(filters, ("tab:gray", "tab:blue", "tab:green")))
+    width = 0.27
+    for j, name in enumerate(filters):
+        for i, setting in enumerate(settings_order):
+            sel = filter_df[(filter_df.setting == setting) & (filter_df["filter"] == name)]
+            if sel.empty:
+                continue
+            x = i + (j - 1) * width
+            mean = sel.success_rate.mean()
+            axes[0].bar(x, mean, width, color=colors[name], label=name if i == 0 else None)
+            axes[0].plot([x] * len(sel), sel.success_rate, "k.", ms=4)
+            axes[0].text(x, min(mean, 0.97) + 0.01, f"{100 * mean:.0f}", ha="center", va="bottom", fontsize=6)
+            fail = sel[["collision_rate", "out_of_area_rate", "timeout_rate"]].mean()
+            bottom = 0.0
+            for kind, hatch in (("collision_rate", ""), ("out_of_area_rate", "//"), ("timeout_rate", "..")):
+                axes[1].bar(x, fail[kind], width, bottom=bottom, color=colors[name], hatch=hatch, edgecolor="k", lw=0.3)
+                bottom += fail[kind]
+            if bottom > 0.3:  # beyond the panel's range: say how far
+                axes[1].text(x, 0.29, f"{bottom:.2f}", ha="center", va="top", fontsize=7, rotation=90, color="w")
+    for ax in axes:
+        ax.set_xticks(range(len(settings_order)))
+        ax.set_xticklabels([s.replace("TD3, ", "").replace(" + ", " +\n").replace(", trained", ",\ntrained")
+                            for s in settings_order], fontsize=8)  # fmt: skip
+    axes[0].axhline(baseline["success_rate"], color="k", ls="--", lw=1, label="scripted searcher")
+    axes[0].axhline(searcher_filtered["success_rate"], color="tab:red", ls=":", lw=1.2,
+                    label="searcher + the same filter")  # fmt: skip
+    axes[0].set_ylabel(f"held-out success ({forests} forests, %)")
+    axes[0].set_ylim(0, 1.08)
+    axes[0].legend(fontsize=7, loc="lower right")
+    axes[1].set_ylabel("failure rate: collision / out of area (//) / timeout (..)")
+    axes[1].set_ylim(0, 0.3)
+    axes[1].set_yticks([0, 0.1, 0.2, 0.3])
+    return fig

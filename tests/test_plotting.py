@@ -1,0 +1,63 @@
+"""``plot_band``: every seed thin, the mean thick, and a bootstrap band that stays within the seeds' values."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt  # tests/conftest.py sets MPLBACKEND=Agg
+import numpy as np
+import pandas as pd
+import pytest
+
+from seeklib.plotting import aligned, mean_ci, plot_band
+from seeklib.stats import seed_band
+
+
+def three_seeds() -> list[pd.DataFrame]:
+    """Three runs on the same evaluation steps, one of them far from the others (as TD3 seeds are)."""
+    rng = np.random.default_rng(0)
+    steps = np.arange(0, 50_000, 500)
+    curves = [np.linspace(0, 3000, steps.size), np.linspace(0, 300, steps.size), rng.uniform(0, 100, steps.size)]
+    return [pd.DataFrame({"step": steps, "eval_return_mean": c}) for c in curves]
+
+
+def band_vertices(ax) -> np.ndarray:
+    (band,) = ax.collections  # the one fill_between
+    return np.concatenate([p.vertices for p in band.get_paths()])
+
+
+def test_band_stays_within_the_seeds_values():
+    frames = three_seeds()
+    grid, values = aligned(frames, "step", "eval_return_mean")
+    _, t_low, _ = mean_ci(values)
+    assert t_low.min() < values.min(axis=0).min() - 100  # the old Student-t band left the range: the test can fail
+    fig, ax = plt.subplots()
+    final = plot_band(ax, frames, label="TD3")
+    verts = band_vertices(ax)
+    lo = np.interp(verts[:, 0], grid, values.min(axis=0))
+    hi = np.interp(verts[:, 0], grid, values.max(axis=0))
+    assert np.all(verts[:, 1] >= lo - 1e-9) and np.all(verts[:, 1] <= hi + 1e-9)
+    assert final == pytest.approx(values[:, -1].mean())
+    # one thick mean (labelled with the number of seeds) and one thin line per seed, in the mean's colour
+    lines = ax.get_lines()
+    assert len(lines) == 4 and lines[0].get_label() == "TD3 (n=3)"
+    assert all(line.get_linewidth() < lines[0].get_linewidth() for line in lines[1:])
+    assert len({line.get_color() for line in lines}) == 1
+    plt.close(fig)
+
+
+def test_band_bounds_and_single_seed():
+    frames = three_seeds()
+    fig, ax = plt.subplots()
+    plot_band(ax, frames, bounds=(0, 500), seeds=False)
+    verts = band_vertices(ax)
+    assert verts[:, 1].min() >= 0 and verts[:, 1].max() <= 500 and len(ax.get_lines()) == 1
+    plt.close(fig)
+    mean, low, high = seed_band(np.array([[1.0, 2.0, 3.0]]))
+    assert np.array_equal(mean, low) and np.array_equal(mean, high)
+
+
+def test_seed_band_brackets_the_mean_and_is_reproducible():
+    values = np.array([[0.0, 10.0], [1.0, 20.0], [5.0, 60.0]])
+    mean, low, high = seed_band(values)
+    assert np.all(low <= mean) and np.all(mean <= high)
+    assert np.all(low >= values.min(axis=0)) and np.all(high <= values.max(axis=0))
+    assert np.array_equal(seed_band(values)[1], low)  # a fixed seed: the same band every time

@@ -1,0 +1,42 @@
+"""The lessons' statistics against values worked by hand."""
+
+import math
+
+import pytest
+
+from seeklib.stats import intervals_overlap, paired_sign_test, seed_interval, wilson_interval
+
+
+def test_paired_sign_test_is_the_exact_mcnemar_test_for_one_run_each():
+    a = [1, 1, 1, 1, 1, 0, 1, 0]
+    b = [0, 0, 0, 0, 0, 1, 1, 0]
+    res = paired_sign_test(a, b)
+    # forests 0-4: only A; forest 5: only B; forests 6, 7: ties. 6 discordant forests, the smaller count 1:
+    # p = 2 * P(X <= 1), X ~ Binomial(6, 1/2) = 2 * (1 + 6) / 64 = 14 / 64
+    assert res == {"forests": 8, "a_better": 5, "b_better": 1, "ties": 2, "p_value": 14 / 64}
+    assert paired_sign_test(b, a)["p_value"] == 14 / 64  # two-sided: symmetric
+    # 10 forests all won by A: 2 / 2**10
+    assert paired_sign_test([1] * 10, [0] * 10)["p_value"] == pytest.approx(2 / 1024)
+    # nothing differs: no evidence either way
+    assert paired_sign_test([1, 0, 1], [1, 0, 1])["p_value"] == 1.0
+
+
+def test_paired_sign_test_averages_seeds_per_forest():
+    a = [[1, 0, 1], [1, 0, 0]]  # per-forest means 1, 0, 0.5
+    b = [[0, 0, 1], [0, 1, 1]]  # 0, 0.5, 1
+    res = paired_sign_test(a, b)
+    # A higher on forest 0, lower on 1 and 2: n = 3, k = 1, p = 2 * (1 + 3) / 8 = 1
+    assert (res["a_better"], res["b_better"], res["ties"], res["p_value"]) == (1, 2, 0, 1.0)
+    with pytest.raises(ValueError, match="same forests"):
+        paired_sign_test([1, 0], [1, 0, 1])
+
+
+def test_intervals_and_their_overlap():
+    assert intervals_overlap((0.1, 0.3), (0.3, 0.5)) and not intervals_overlap((0.5, 0.1, 0.3), (0.6, 0.4, 0.8))
+    lo, hi = wilson_interval(0, 100)  # no success in 100: [0, z^2 / (n + z^2)]
+    z = 1.959963984540054
+    assert lo == pytest.approx(0.0, abs=1e-12) and hi == pytest.approx(z * z / (100 + z * z))
+    assert seed_interval([0.7, 0.7, 0.7]) == pytest.approx((0.7, 0.7, 0.7))
+    mean, low, high = seed_interval([0.0, 0.5, 1.0])
+    assert mean == 0.5 and 0.0 <= low < 0.5 < high <= 1.0
+    assert all(math.isnan(v) for v in seed_interval([]))
