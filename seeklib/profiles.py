@@ -332,7 +332,7 @@ BUDGETS["05_d3qn_atari"] = {
             "PongNoFrameskip-v4": {
                 "steps": 400_000,
                 "seeds": [0, 1],
-                "variants": ["no_double", "no_dueling", "no_per", "n_step_1", "seed_recipe"],
+                "variants": ["no_double", "no_dueling", "no_per", "n_step_1", "seed_eps"],
             }
         },
     },
@@ -349,7 +349,7 @@ BUDGETS["05_d3qn_atari"] = {
             "PongNoFrameskip-v4": {
                 "steps": 1_000_000,
                 "seeds": [0, 1, 2],
-                "variants": ["no_double", "no_dueling", "no_per", "n_step_1", "seed_recipe"],
+                "variants": ["no_double", "no_dueling", "no_per", "n_step_1", "seed_eps"],
             }
         },
     },

@@ -300,3 +300,17 @@ def test_d3qn_learns_a_bandit_it_can_only_solve_by_reading_its_frames():
     train(agent, lambda train: FrameBandit(), 300, None, eval_every=0, progress=False, seed=0)
     assert agent.updates == 201
     assert evaluate(agent, FrameBandit(), episodes=60)["eval_return_mean"] >= 0.95
+
+
+def test_every_profile_names_only_ablation_variants_that_exist():
+    """The report and paper profiles list the Pong ablation's variants by name; a misspelt one fails only hours
+    into a report run, so every profile's list is checked against ``ABLATIONS`` here, and its specs build."""
+    from seeklib.experiments import atari as xp
+    from seeklib.profiles import PROFILES, budget
+
+    for profile in PROFILES:
+        b = budget("05_d3qn_atari", profile)
+        for game, ab in b["ablation"].items():
+            unknown = [v for v in ab["variants"] if v not in xp.ABLATIONS]
+            assert not unknown, f"{profile}/{game}: unknown ablation variants {unknown}"
+        xp.ablation_specs(b)
