@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -34,21 +33,10 @@ def figures_dir(profile: str) -> Path:
 
 
 def git_commit() -> str:
-    """The current commit (with ``-dirty`` when the tree has changes), or ``unknown`` outside git."""
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=True, timeout=10
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=REPO_ROOT,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout.strip()
-        return sha + ("-dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+    """The commit of this checkout (``-dirty`` with edits outside the results), or ``unknown`` outside git."""
+    from seeklib.runs import git_commit as commit_of
+
+    return commit_of(REPO_ROOT)
 
 
 def machine() -> dict[str, Any]:

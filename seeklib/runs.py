@@ -50,15 +50,24 @@ def lesson_runs(notebook: str, profile: str) -> Path:
     return out
 
 
+# What a report run itself writes: its own outputs do not make the code that wrote them "dirty".
+RESULT_PATHS = ("figures", "report/README.md")
+
+
 def git_commit(path: str | os.PathLike | None = None) -> str:
-    """``<sha>`` of the checkout holding ``path`` (default: this package), ``<sha>-dirty`` with local edits."""
+    """``<sha>`` of the checkout holding ``path`` (default: this package), ``<sha>-dirty`` with local edits.
+
+    Edits under ``RESULT_PATHS`` (the figures and results a report run rewrites) do not count, so every
+    sidecar of a report run from a clean commit names that commit, not only those written before the first.
+    """
     where = Path(path) if path is not None else Path(__file__).resolve().parent
     try:
         sha = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=10, check=True
         ).stdout.strip()
+        excluded = [f":(top,exclude){p}" for p in RESULT_PATHS]
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)", *excluded],
             cwd=where,
             capture_output=True,
             text=True,
