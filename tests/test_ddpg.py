@@ -1,4 +1,5 @@
-"""DDPG (seed 003, eq. 1-5): target and both losses against hand-computed values, protocol, checkpoints."""
+"""DDPG (seed 003, eq. 1-5), a configuration of TD3Agent: target and both losses against hand-computed values,
+protocol, checkpoints."""
 
 import copy
 import math
@@ -10,6 +11,7 @@ import torch
 from torch import nn
 
 from seeklib.agents.ddpg import DDPGAgent, DDPGConfig, ddpg_target
+from seeklib.agents.td3 import TD3Agent
 from seeklib.buffers import Batch
 
 torch.set_num_threads(1)
@@ -19,14 +21,18 @@ ACT = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
 
 
 class LinCritic(nn.Module):
-    """q(s, a) = ws * s + wa * a + b, with fixed numbers."""
+    """q(s, a) = ws * s + wa * a + b, with fixed numbers; the critic protocol: ``(1, B)`` and ``q1`` ``(B,)``."""
 
     def __init__(self, ws, wa, b):
         super().__init__()
         self.ws, self.wa, self.b = nn.Parameter(torch.tensor(ws)), nn.Parameter(torch.tensor(wa)), b
 
+    def q1(self, obs, a, detach_params=False):
+        ws, wa = (self.ws.detach(), self.wa.detach()) if detach_params else (self.ws, self.wa)
+        return ws * obs[:, 0] + wa * a[:, 0] + self.b
+
     def forward(self, obs, a):
-        return self.ws * obs[:, 0] + self.wa * a[:, 0] + self.b
+        return self.q1(obs, a)[None]
 
 
 class TanhActor(nn.Module):
@@ -62,8 +68,22 @@ def fixed_batch(terminated=(0.0, 1.0), truncated=(0.0, 0.0)) -> Batch:
     )
 
 
+def critic_loss(agent: DDPGAgent, batch: Batch) -> dict[str, torch.Tensor]:
+    """Eq. 2-4 as the agent computes them in ``learn``: ``y`` (B,), ``q`` (B,), ``loss``."""
+    s_boot = batch.next_obs if agent.config.target_state == "next" else batch.obs
+    y = agent.target(s_boot, batch.rewards, batch.terminated)
+    loss, q = agent.critic_loss(batch.obs, batch.actions, y)
+    return {"y": y, "q": q[0], "loss": loss}
+
+
+def test_ddpg_is_td3_with_its_fixes_off():
+    cfg = DDPGConfig()
+    assert (cfg.n_critics, cfg.policy_delay, cfg.policy_noise) == (1, 1, 0.0)
+    assert isinstance(DDPGAgent(OBS, ACT, device="cpu"), TD3Agent)
+
+
 def test_target_and_critic_loss_match_hand_computation():
-    out = fixed_agent().critic_loss(fixed_batch())
+    out = critic_loss(fixed_agent(), fixed_batch())
     # y_0 = R + gamma * q'(s', mu'(s')) = 1 + 0.9 * (1.0 + tanh(1.0)); y_1 = R (terminated)
     y0, y1 = 1.0 + 0.9 * (1.0 + math.tanh(1.0)), -0.5
     q0, q1 = 2 * 0.2 + 3 * 0.5 + 0.5, 2 * -0.4 + 3 * -1.0 + 0.5  # eq. 2 on the stored actions
@@ -74,14 +94,14 @@ def test_target_and_critic_loss_match_hand_computation():
 
 def test_truncation_keeps_the_bootstrap_termination_stops_it():
     agent = fixed_agent()
-    y_trunc = agent.critic_loss(fixed_batch(terminated=(0.0, 0.0), truncated=(0.0, 1.0)))["y"]
+    y_trunc = critic_loss(agent, fixed_batch(terminated=(0.0, 0.0), truncated=(0.0, 1.0)))["y"]
     y1 = -0.5 + 0.9 * (0.6 + math.tanh(0.6))
     assert y_trunc[1].item() == pytest.approx(y1, abs=1e-6)
-    assert agent.critic_loss(fixed_batch())["y"][1].item() == pytest.approx(-0.5)
+    assert critic_loss(agent, fixed_batch())["y"][1].item() == pytest.approx(-0.5)
 
 
 def test_seed_form_of_eq3_bootstraps_from_s_t():
-    y = fixed_agent(target_state="seed").critic_loss(fixed_batch())["y"]
+    y = critic_loss(fixed_agent(target_state="seed"), fixed_batch())["y"]
     assert y[0].item() == pytest.approx(1.0 + 0.9 * (0.2 + math.tanh(0.2)), abs=1e-6)
 
 
@@ -102,7 +122,7 @@ def test_learn_steps_critic_then_actor_and_soft_updates_targets():
     agent = fixed_agent(optimizer="sgd", critic_lr=0.1, actor_lr=0.1, tau=0.25)
     batch = fixed_batch()
     old_ws, old_target_ws = agent.critic.ws.item(), agent.critic_target.ws.item()
-    out = agent.critic_loss(batch)
+    out = critic_loss(agent, batch)
     out["loss"].backward()
     grad_ws = agent.critic.ws.grad.item()
     agent.critic.zero_grad()
@@ -135,8 +155,11 @@ def test_actions_stay_in_the_env_box_and_roundtrip():
     for _ in range(50):
         a = agent.act(np.zeros(3, np.float32), explore=True)
         assert a.shape == (1,) and -2.0 <= a[0] <= 2.0
-    assert agent._from_env(np.array([2.0]))[0] == pytest.approx(1.0)
-    assert agent._from_env(np.array([-2.0]))[0] == pytest.approx(-1.0)
+    agent.num_steps = 10**6  # past the random phase: mu(s) + OU noise, clipped to the box
+    for _ in range(50):
+        a = agent.act(np.zeros(3, np.float32), explore=True)
+        assert a.shape == (1,) and -2.0 <= a[0] <= 2.0
+    assert abs(agent.act(np.zeros(3, np.float32), explore=False)[0]) < 2.0  # tanh mapped onto [-2, 2]
 
 
 def test_dict_observations_use_the_seed_nets():
@@ -165,13 +188,13 @@ def test_checkpoint_roundtrip_gives_the_same_actions(tmp_path):
     clone = DDPGAgent.from_checkpoint(load_checkpoint(tmp_path / "c.pt"), device="cpu")
     o = np.array([0.1, -0.2, 0.3], np.float32)
     assert np.allclose(agent.act(o, explore=False), clone.act(o, explore=False))
-    assert clone.config.hidden == [16]
+    assert clone.config.hidden == (16,) and clone.seed == 3 and isinstance(clone, DDPGAgent)
 
 
 def test_bad_config_fails_clearly():
-    with pytest.raises(ValueError, match="valid: sgd, sgd_momentum, adam"):
+    with pytest.raises(ValueError, match="valid: adam, sgd, sgd_momentum"):
         DDPGAgent(OBS, ACT, DDPGConfig(optimizer="rmsprop"), device="cpu")
-    with pytest.raises(ValueError, match="valid: ou, ou_seed, gaussian, none"):
+    with pytest.raises(ValueError, match="valid: gaussian, ou, ou_seed, none"):
         DDPGConfig(noise="pink").validate()
     with pytest.raises(ValueError, match="1-D Box action space"):
         DDPGAgent(OBS, gym.spaces.Discrete(3), device="cpu")
@@ -201,7 +224,7 @@ def _mlp_agent(**cfg) -> tuple[DDPGAgent, Batch]:
 
 def _policy_gradient(critic, actor, obs) -> list[torch.Tensor]:
     """grad_theta mean_B q(s, mu_theta(s)), by autograd through the critic into the actor's parameters."""
-    return list(torch.autograd.grad(critic(obs, actor(obs)).mean(), list(actor.parameters())))
+    return list(torch.autograd.grad(critic.q1(obs, actor(obs)).mean(), list(actor.parameters())))
 
 
 def test_actor_loss_gradient_is_minus_the_deterministic_policy_gradient():
@@ -228,6 +251,28 @@ def test_actor_step_climbs_the_policy_gradient_of_the_updated_critic():
     for new, old, g in zip(agent.actor.parameters(), actor_before.parameters(), dpg):
         torch.testing.assert_close(new, old + lr * g, rtol=1e-5, atol=1e-7)
     with torch.no_grad():
-        q_old = critic(batch.obs, actor_before(batch.obs)).mean()
-        q_new = critic(batch.obs, agent.actor(batch.obs)).mean()
+        q_old = critic.q1(batch.obs, actor_before(batch.obs)).mean()
+        q_new = critic.q1(batch.obs, agent.actor(batch.obs)).mean()
     assert q_new > q_old
+
+
+def test_checkpoint_of_the_former_ddpg_agent_fails_with_a_clear_message():
+    """Before DDPG became a TD3Agent configuration its nets were laid out differently: such a checkpoint must not
+    half-load; it names the change."""
+    from seeklib.checkpoint import CheckpointError
+
+    agent = DDPGAgent(OBS, ACT, DDPGConfig(hidden=[4]), device="cpu", seed=2)
+    payload = agent.checkpoint()
+    payload["state"].pop("num_actor_updates")  # the former format had no actor-update counter
+    with pytest.raises(CheckpointError, match="before DDPG became a configuration of TD3Agent"):
+        DDPGAgent.from_checkpoint(payload, device="cpu")
+
+
+def test_td3_checkpoints_with_the_former_exploration_noise_field_still_load():
+    """``exploration_noise`` (TD3's name before the merge) is read as ``noise_sigma``: the committed policies load."""
+    agent = TD3Agent(OBS, ACT, device="cpu", seed=4)
+    payload = agent.checkpoint()
+    payload["config"]["exploration_noise"] = payload["config"].pop("noise_sigma") * 2
+    payload["config"].pop("noise")
+    clone = TD3Agent.from_checkpoint(payload, device="cpu")
+    assert clone.config.noise_sigma == pytest.approx(0.2) and clone.seed == 4

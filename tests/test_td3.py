@@ -266,7 +266,7 @@ def test_update_reports_averaged_losses_every_log_interval():
     agent.config.log_interval = 2
     assert agent.update(1) is None
     out = agent.update(2)
-    assert set(out) == {"loss/critic", "q/mean", "loss/actor"} and all(math.isfinite(v) for v in out.values())
+    assert set(out) == {"loss/critic", "q/mean", "y/mean", "loss/actor"} and all(math.isfinite(v) for v in out.values())
 
 
 # ---- bad input fails clearly --------------------------------------------------------------------
@@ -363,7 +363,8 @@ def test_flat_parameters_receive_the_gradients_and_match_a_plain_adam_step():
     ref_opt = torch.optim.Adam(reference.parameters(), lr=agent.config.critic_lr)
     obs, actions = torch.randn(4, 3), torch.rand(4, 2) * 2 - 1
     y = torch.randn(4)
-    agent.critic_update(obs, actions, y)
+    loss, _ = agent.critic_loss(obs, actions, y)
+    agent._step(agent.critic_opt, agent._critic_flat, loss)
     assert agent._critic_flat.grad.abs().sum() > 0
     flat_ptr = agent._critic_flat.grad.untyped_storage().data_ptr()
     assert all(p.grad.untyped_storage().data_ptr() == flat_ptr for p in agent.critic.parameters())
@@ -378,14 +379,14 @@ def test_per_layer_optimizer_state_converts_to_the_flat_layout():
     """Checkpoints whose Adam state is per layer (written before the flat parameters) still load."""
     import copy
 
-    from seeklib.agents.td3 import _flat_optimizer_state
+    from seeklib.nets.flat import flat_optimizer_state
 
     agent = _filled_agent()
     net = copy.deepcopy(agent.critic)
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     (net(torch.randn(4, 3), torch.rand(4, 2)) ** 2).sum().backward()
     opt.step()
-    flat = _flat_optimizer_state(opt.state_dict())
+    flat = flat_optimizer_state(opt.state_dict())
     agent.critic_opt.load_state_dict(flat)
     got = agent.critic_opt.state_dict()["state"][0]["exp_avg"]
     want = torch.cat([opt.state[p]["exp_avg"].reshape(-1) for p in net.parameters()])

@@ -61,6 +61,11 @@ class CheckpointMixin:
     algo: str
     config: Any
 
+    @classmethod
+    def upgrade_config(cls, fields: dict[str, Any]) -> dict[str, Any]:
+        """A checkpoint's config in this seeklib's field names (an agent whose fields were renamed maps them)."""
+        return dict(fields)
+
     def checkpoint(self) -> dict[str, Any]:
         return {
             "algo": self.algo,
@@ -76,7 +81,8 @@ class CheckpointMixin:
         from seeklib.checkpoint import CheckpointError
 
         config_cls = type(cls.default_config())
-        fields = {k: tuple(v) if isinstance(v, list) else v for k, v in payload["config"].items()}
+        fields = cls.upgrade_config(payload["config"])
+        fields = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
         try:
             config = config_from_overrides(config_cls, fields)
         except (TypeError, ValueError) as err:  # a checkpoint from an older seeklib, or another algorithm's

@@ -1,4 +1,4 @@
-"""Twin Delayed DDPG (Fujimoto et al. 2018), Algorithm 1 of seed 004, fast on a CPU.
+"""Twin Delayed DDPG (Fujimoto et al. 2018), Algorithm 1 of seed 004 -- and DDPG as one of its configurations.
 
 The three fixes TD3 makes to DDPG, and the names the code gives them
 -------------------------------------------------------------------
@@ -16,14 +16,17 @@ plus the rest of Algorithm 1: critic loss ``sum_i mean_B (y - Q_i(s, a))^2``; ac
 ``terminated`` stops the bootstrap; a time-limit ``truncated`` does not (the state after a time limit is
 not terminal, so its value still counts).
 
-Switching the fixes off (``n_critics=1, policy_delay=1, policy_noise=0``) gives DDPG with TD3's networks and
-Gaussian exploration -- the "our DDPG" ablation of the TD3 paper, used by notebook 06.
+**DDPG is this agent with the fixes switched off** (``n_critics=1, policy_delay=1, policy_noise=0``), as in
+Stable-Baselines3: ``seeklib.agents.ddpg.DDPGConfig`` sets that and seed 003's optimiser (SGD with a step
+decay), Ornstein-Uhlenbeck exploration and its variants of eq. 3 (``target_state``, ``reward_scale``).
+Observations are a 1-D ``Box`` (MLP actor and ``TwinCritic``) or ``Dict(image, sensor)`` (the listings of
+seed 003, ``seeklib.nets.seed_ddpg``).
 
-Speed (no change to the arithmetic): both critics are one ``TwinCritic`` (one ``baddbmm`` per layer); the
+Speed (no change to the arithmetic): the critics are one ``TwinCritic`` (one ``baddbmm`` per layer); the
 actor step asks the critic for ``Q_1`` with its weights as constants (no weight gradients it would throw
-away); fused Adam; one fused ``lerp`` per net for the soft update; losses are summed on the tensor side and
-read with ``.item()`` only every ``log_interval`` updates. ``benchmarks/bench_td3.py`` measures it against a
-plain CleanRL-style loop.
+away); each net's parameters are one flat tensor (``seeklib.nets.flat``) for the optimiser and the soft
+update; fused Adam (``fused_adam``); losses are summed on the tensor side and read with ``.item()`` only every
+``log_interval`` updates. ``benchmarks/bench_td3.py`` measures it against a plain CleanRL-style loop.
 
 Shapes: ``obs (B, obs_dim)``, ``actions (B, act_dim)``, ``rewards / terminated (B,)``, critic output
 ``(n_critics, B)``. Actions are in the environment's units (Hopper: [-1, 1]^3; Humanoid: [-0.4, 0.4]^17).
@@ -32,43 +35,53 @@ Shapes: ``obs (B, obs_dim)``, ``actions (B, act_dim)``, ``rewards / terminated (
 from __future__ import annotations
 
 import copy
-import dataclasses
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
 
-from seeklib.agents.base import BatchActing, rng_state, set_rng_state
+from seeklib.agents.base import BatchActing, CheckpointMixin, rng_state, set_rng_state
 from seeklib.device import resolve_device
-from seeklib.nets.mlp import Actor
-from seeklib.nets.twin import TwinCritic
+from seeklib.nets.flat import FlatParams, flat_optimizer_state
 from seeklib.targets import soft_update
+
+OPTIMIZERS = ("adam", "sgd", "sgd_momentum")
+NOISES = ("gaussian", "ou", "ou_seed", "none")
+TARGET_STATES = ("next", "seed")
 
 
 @dataclass
 class TD3Config:
-    """Every hyper-parameter of TD3; defaults are the seed's run and the TD3 paper's (Fujimoto et al. 2018)."""
+    """Every hyper-parameter of the deterministic actor-critic; defaults are the seed's TD3 run and the TD3
+    paper's (Fujimoto et al. 2018). ``DDPGConfig`` holds seed 003's DDPG defaults for the same fields."""
 
     gamma: float = 0.99
     """discount factor gamma, in [0, 1)."""
     tau: float = 0.005
     """soft target rate in (0, 1]: theta' <- tau theta + (1 - tau) theta'."""
     actor_lr: float = 3e-4
-    """Adam learning rate of the actor (seed: 3e-4)."""
+    """learning rate of the actor (seed 004: 3e-4)."""
     critic_lr: float = 3e-4
-    """Adam learning rate of the critics (seed: 3e-4)."""
+    """learning rate of the critics (seed 004: 3e-4)."""
     batch_size: int = 256
-    """transitions per gradient update N (seed: 256)."""
+    """transitions per gradient update N (seed 004: 256)."""
     buffer_size: int = 1_000_000
     """replay capacity in transitions (memory is only touched as it fills)."""
     learning_starts: int = 25_000
     """env steps of uniform random actions before the first update (TD3 repo: 25,000)."""
     hidden: tuple[int, ...] = (256, 256)
-    """hidden widths of the actor and of each critic (seed: 256-256)."""
-    exploration_noise: float = 0.1
-    """std of the Gaussian exploration noise, as a fraction of the action bound (0.1)."""
+    """hidden widths of the actor and of each critic (MLPs; vector observations only; seed 004: 256-256)."""
+    noise: str = "gaussian"
+    """exploration noise N_t: ``gaussian``, ``ou`` (Ornstein-Uhlenbeck, sigma sqrt(dt)), ``ou_seed`` (seed 003's
+    eq. 10 as printed, sigma dt) or ``none``."""
+    noise_sigma: float = 0.1
+    """sigma of the exploration noise, as a fraction of the action bound (TD3: 0.1)."""
+    ou_theta: float = 0.15
+    """OU mean reversion theta (seed 003: 0.15)."""
+    ou_dt: float = 0.01
+    """OU time step dt (seed 003: 0.01)."""
     policy_noise: float = 0.2
     """target policy smoothing std sigma~, fraction of the action bound (0.2); 0 switches smoothing off."""
     noise_clip: float = 0.5
@@ -78,7 +91,27 @@ class TD3Config:
     n_critics: int = 2
     """critics whose minimum forms the target (2: clipped double Q; 1: DDPG's single critic)."""
     train_freq: int = 1
-    """one gradient update every ``train_freq`` env steps (1, as Algorithm 1)."""
+    """learn every ``train_freq`` env steps ..."""
+    gradient_steps: int = 1
+    """... with this many gradient updates each time (1, as Algorithm 1)."""
+    optimizer: str = "adam"
+    """``adam``, ``sgd`` (seed 003) or ``sgd_momentum`` (SGD with ``momentum``)."""
+    momentum: float = 0.9
+    """momentum of ``sgd_momentum``."""
+    weight_decay: float = 0.0
+    """L2 penalty of the critics' optimiser."""
+    max_grad_norm: float = 0.0
+    """clip each net's gradient norm to this (0: no clipping)."""
+    lr_decay: float = 0.1
+    """multiply both learning rates by this every ``lr_decay_epochs`` epochs (seed 003: 0.1) ..."""
+    lr_decay_epochs: int = 0
+    """... (seed 003: 100; 0 turns the decay off) ..."""
+    epoch_updates: int = 1_000
+    """... where an epoch is this many critic updates (seed 003 never says how many batches its epoch held)."""
+    target_state: str = "next"
+    """``next``: bootstrap from s_{t+1} (correct); ``seed``: seed 003's eq. 3 as printed, from s_t."""
+    reward_scale: float = 1.0
+    """rewards are multiplied by this inside the target (changes Q magnitudes, not the optimal policy)."""
     log_interval: int = 100
     """``update`` returns averaged losses every this many updates (``None`` otherwise: fewer syncs)."""
     fused_adam: bool = True
@@ -87,8 +120,11 @@ class TD3Config:
     def __post_init__(self):
         self.hidden = tuple(int(h) for h in self.hidden)
 
-    def validate(self) -> TD3Config:
-        """Raise ``ValueError`` naming the valid range when a field is out of it; returns ``self``."""
+    def validate(self):
+        """Raise ``ValueError`` naming the valid values when a field is out of range; returns ``self``."""
+        for name, valid in (("optimizer", OPTIMIZERS), ("noise", NOISES), ("target_state", TARGET_STATES)):
+            if getattr(self, name) not in valid:
+                raise ValueError(f"unknown {name} {getattr(self, name)!r}; valid: {', '.join(valid)}")
         if not 0.0 <= self.gamma < 1.0:
             raise ValueError(f"gamma must be in [0, 1), got {self.gamma}")
         if not 0.0 < self.tau <= 1.0:
@@ -96,17 +132,27 @@ class TD3Config:
         for name in ("actor_lr", "critic_lr"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("batch_size", "buffer_size", "policy_delay", "n_critics", "train_freq", "log_interval"):
+        ints = ("batch_size", "buffer_size", "policy_delay", "n_critics", "train_freq", "gradient_steps",
+                "log_interval", "epoch_updates")  # fmt: skip
+        for name in ints:
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)}")
-        if self.learning_starts < 0:
-            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
-        for name in ("exploration_noise", "policy_noise", "noise_clip"):
+        for name in ("learning_starts", "lr_decay_epochs"):
             if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0 (a fraction of the action bound), got {getattr(self, name)}")
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("noise_sigma", "policy_noise", "noise_clip", "weight_decay", "max_grad_norm"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(f"hidden must be a non-empty list of positive widths, got {list(self.hidden)}")
         return self
+
+    @classmethod
+    def from_dict(cls, d: dict):
+        """``cls(**d)``, failing with the list of valid fields on an unknown name."""
+        from seeklib.agents.base import config_from_overrides
+
+        return config_from_overrides(cls, d)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -129,72 +175,61 @@ def smoothed_target_action(
 
 
 def clipped_double_q_target(
-    rewards: torch.Tensor, terminated: torch.Tensor, q_next: torch.Tensor, gamma: float
+    rewards: torch.Tensor, terminated: torch.Tensor, q_next: torch.Tensor, gamma: float, reward_scale: float = 1.0
 ) -> torch.Tensor:
-    """``y = r + gamma (1 - terminated) min_i Q'_i(s', a~)``: rewards, terminated ``(B,)``; q_next ``(K, B)``.
+    """``y = reward_scale r + gamma (1 - terminated) min_i Q'_i(s', a~)``: rewards, terminated ``(B,)``;
+    q_next ``(K, B)`` (``K = 1``: DDPG's eq. 3).
 
     ``terminated`` is 1 only for a true end of the task; a time-limit truncation keeps the bootstrap.
     """
-    return rewards + gamma * (1.0 - terminated) * q_next.min(dim=0).values
+    return reward_scale * rewards + gamma * (1.0 - terminated) * q_next.min(dim=0).values
 
 
-def _float32_box(space: gym.spaces.Box) -> gym.spaces.Box:
-    return gym.spaces.Box(space.low.astype(np.float32), space.high.astype(np.float32), space.shape, np.float32)
+def build_actor_critic(obs_space: gym.Space, action_space: gym.Box, hidden, n_critics: int):
+    """``(actor, critic)``: MLPs for a 1-D ``Box`` observation, seed 003's listings for ``Dict(image, sensor)``.
 
-
-def _flat_optimizer_state(opt_state: dict) -> dict:
-    """An Adam state over one flat tensor; a state saved per layer (checkpoints written before the
-    parameters were flattened) is concatenated in parameter order, which is the flat tensor's order."""
-    params = opt_state["param_groups"][0]["params"]
-    if len(opt_state["param_groups"]) == 1 and len(params) == 1:
-        return opt_state
-    if len(opt_state["param_groups"]) != 1:
-        raise ValueError("cannot read an optimiser state with several parameter groups; expected one")
-    per = [opt_state["state"].get(i, opt_state["state"].get(str(i))) for i in params]
-    if any(p is None for p in per):  # no step taken yet: nothing to carry over
-        flat_state = {}
-    else:
-        flat_state = {
-            0: {k: (torch.cat([p[k].reshape(-1) for p in per]) if k != "step" else per[0][k]) for k in per[0]}
-        }
-    group = dict(opt_state["param_groups"][0], params=[0])
-    return {"state": flat_state, "param_groups": [group]}
-
-
-class FlatParams:
-    """All parameters of ``module`` as views into one flat tensor, with one flat gradient beside it.
-
-    Adam then steps one tensor instead of one per layer, zeroing the gradients is one ``zero_()``, and the
-    soft update of a target is one ``lerp_`` -- the same arithmetic, element for element, with fewer
-    kernel launches. ``module.load_state_dict`` copies into the views, so checkpoints are unchanged.
+    ``actor(obs) -> (B, act_dim)`` in the action box; ``critic(obs, a) -> (K, B)``, ``critic.q1(...) -> (B,)``.
     """
+    low, high = action_space.low.astype(np.float32), action_space.high.astype(np.float32)
+    act_dim = int(action_space.shape[0])
+    if isinstance(obs_space, gym.spaces.Dict):
+        from seeklib.nets.seed_ddpg import DictActor, DictCritic
 
-    def __init__(self, module: nn.Module, with_grad: bool = True):
-        params = list(module.parameters())
-        self.flat = torch.cat([p.detach().reshape(-1) for p in params])
-        self.grad = torch.zeros_like(self.flat) if with_grad else None
-        offset = 0
-        for p in params:
-            n = p.numel()
-            p.data = self.flat[offset : offset + n].view_as(p)
-            if with_grad:
-                p.grad = self.grad[offset : offset + n].view_as(p)
-            offset += n
-        self.param = nn.Parameter(self.flat, requires_grad=with_grad)  # shares storage with the views
-        if with_grad:
-            self.param.grad = self.grad
-        self.module = nn.Module()  # a one-parameter module, so seeklib.targets.soft_update applies as is
-        self.module.register_parameter("flat", self.param)
+        if set(obs_space.spaces) != {"image", "sensor"}:
+            raise ValueError(f"Dict observations must have keys 'image' and 'sensor', got {sorted(obs_space.spaces)}")
+        shape = obs_space["image"].shape
+        return DictActor(shape, act_dim, torch.as_tensor(low), torch.as_tensor(high)), DictCritic(
+            shape, act_dim, n_critics
+        )
+    if isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1:
+        from seeklib.nets.mlp import Actor
+        from seeklib.nets.twin import TwinCritic
 
-    def zero_grad(self) -> None:
-        self.grad.zero_()
+        obs_dim = int(obs_space.shape[0])
+        actor = Actor(obs_dim, act_dim, hidden, torch.as_tensor(low), torch.as_tensor(high))
+        return actor, TwinCritic(obs_dim, act_dim, hidden, n_critics)
+    raise ValueError(f"observations must be a 1-D Box (e.g. Hopper-v5) or Dict(image, sensor), got {obs_space}")
 
 
-class TD3Agent(BatchActing):
-    """TD3 with the agent protocol of CONTRIBUTING.md.
+def _float32_box(space: gym.Space) -> gym.Space:
+    if isinstance(space, gym.spaces.Box):
+        return gym.spaces.Box(space.low.astype(np.float32), space.high.astype(np.float32), space.shape, np.float32)
+    return space
+
+
+def _make_optimizer(cfg: TD3Config, param: nn.Parameter, lr: float, weight_decay: float = 0.0):
+    if cfg.optimizer == "adam":
+        fused = {"fused": True} if cfg.fused_adam else {}
+        return torch.optim.Adam([param], lr=lr, weight_decay=weight_decay, **fused)
+    momentum = cfg.momentum if cfg.optimizer == "sgd_momentum" else 0.0
+    return torch.optim.SGD([param], lr=lr, momentum=momentum, weight_decay=weight_decay)
+
+
+class TD3Agent(CheckpointMixin, BatchActing):
+    """TD3 (and, with ``DDPGConfig``, DDPG) with the agent protocol of CONTRIBUTING.md.
 
     Args:
-        obs_space: a 1-D ``Box`` (Hopper-v5: 11 dims, Humanoid-v5: 348 dims).
+        obs_space: a 1-D ``Box`` (Hopper-v5: 11 dims) or ``Dict(image=uint8 (C, H, W), sensor=(C // 3,))``.
         action_space: a 1-D bounded ``Box``; noise scales use its half-width ``(high - low) / 2``.
         config: a ``TD3Config`` (defaults: the seed's run).
         device: ``"auto"`` (CUDA if present), ``"cpu"`` or ``"cuda"``.
@@ -205,44 +240,33 @@ class TD3Agent(BatchActing):
 
     algo = "td3"
 
-    def __init__(
-        self,
-        obs_space: gym.Space,
-        action_space: gym.Space,
-        config: TD3Config | None = None,
-        device: str = "auto",
-        seed: int = 0,
-    ):
-        if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
-            raise ValueError(f"TD3 needs a 1-D Box observation space (e.g. Hopper-v5), got {obs_space}")
+    def __init__(self, obs_space: gym.Space, action_space: gym.Space, config=None, device: str = "auto", seed: int = 0):
         if not isinstance(action_space, gym.spaces.Box) or len(action_space.shape) != 1:
-            raise ValueError(f"TD3 needs a 1-D Box action space (continuous control), got {action_space}")
+            raise ValueError(
+                f"{self.algo.upper()} needs a 1-D Box action space (continuous control), got {action_space}"
+            )
         if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
-            raise ValueError(f"TD3 needs a bounded action box (finite low and high), got {action_space}")
-        self.config = (config or TD3Config()).validate()
+            raise ValueError(
+                f"{self.algo.upper()} needs a bounded action box (finite low and high), got {action_space}"
+            )
+        self.config = (config or self.default_config()).validate()
         cfg = self.config
         self.obs_space, self.action_space = obs_space, action_space
         self.device = resolve_device(device)
         self.seed = int(seed)
-        self.obs_dim, self.act_dim = int(obs_space.shape[0]), int(action_space.shape[0])
+        self.act_dim = int(action_space.shape[0])
+        self._dict_obs = isinstance(obs_space, gym.spaces.Dict)
         self._low_np = action_space.low.astype(np.float32)
         self._high_np = action_space.high.astype(np.float32)
         self._scale_np = (self._high_np - self._low_np) / 2
 
         torch.manual_seed(seed)
-        self.actor = Actor(
-            self.obs_dim, self.act_dim, cfg.hidden, torch.as_tensor(self._low_np), torch.as_tensor(self._high_np)
-        ).to(self.device)
-        self.critic = TwinCritic(self.obs_dim, self.act_dim, cfg.hidden, cfg.n_critics).to(self.device)
+        self.actor, self.critic = build_actor_critic(obs_space, action_space, cfg.hidden, cfg.n_critics)
+        self.actor.to(self.device)
+        self.critic.to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        fused = {"fused": True} if cfg.fused_adam else {}
-        # One flat tensor per net (see FlatParams); the optimisers and the soft updates act on those.
-        self._actor_flat, self._critic_flat = FlatParams(self.actor), FlatParams(self.critic)
-        self._actor_target_flat = FlatParams(self.actor_target, with_grad=False)
-        self._critic_target_flat = FlatParams(self.critic_target, with_grad=False)
-        self.actor_opt = torch.optim.Adam([self._actor_flat.param], lr=cfg.actor_lr, **fused)
-        self.critic_opt = torch.optim.Adam([self._critic_flat.param], lr=cfg.critic_lr, **fused)
+        self.build_optimizers()
 
         dev = self.device
         self._low = torch.as_tensor(self._low_np, device=dev)
@@ -250,105 +274,142 @@ class TD3Agent(BatchActing):
         scale = torch.as_tensor(self._scale_np, device=dev)
         self._policy_sigma = cfg.policy_noise * scale  # sigma~ in action units, (act_dim,)
         self._noise_clip = cfg.noise_clip * scale  # c in action units, (act_dim,)
+        self.noise = None  # Gaussian noise draws from self.rng; OU is a process with a state of its own
+        if cfg.noise.startswith("ou"):
+            from seeklib.noise import make_noise
+
+            self.noise = make_noise(
+                cfg.noise, self.act_dim, cfg.noise_sigma, seed=seed, theta=cfg.ou_theta, dt=cfg.ou_dt
+            )
 
         from seeklib.buffers import ReplayBuffer
 
         self.buffer = ReplayBuffer(cfg.buffer_size, _float32_box(obs_space), _float32_box(action_space), seed=seed)
-        self.rng = np.random.default_rng(seed + 10_007)  # exploration noise and the random start phase
+        self.rng = np.random.default_rng(seed + 10_007)  # Gaussian exploration noise and the random start phase
         self.num_steps = 0
         self.num_updates = 0
         self.num_actor_updates = 0
         self._sums: dict[str, torch.Tensor] = {}
         self._sum_counts = {"critic": 0, "actor": 0}
 
+    @classmethod
+    def default_config(cls) -> TD3Config:
+        return TD3Config()
+
+    def build_optimizers(self) -> None:
+        """(Re)flatten the four nets (``seeklib.nets.flat``) and create both optimisers over them."""
+        cfg = self.config
+        self._actor_flat, self._critic_flat = FlatParams(self.actor), FlatParams(self.critic)
+        self._actor_target_flat = FlatParams(self.actor_target, with_grad=False)
+        self._critic_target_flat = FlatParams(self.critic_target, with_grad=False)
+        self.actor_opt = _make_optimizer(cfg, self._actor_flat.param, cfg.actor_lr)
+        self.critic_opt = _make_optimizer(cfg, self._critic_flat.param, cfg.critic_lr, cfg.weight_decay)
+
     # ---- acting ----
+    def _obs_tensor(self, obs) -> torch.Tensor | dict:
+        if self._dict_obs:
+            return {k: torch.as_tensor(np.asarray(v), device=self.device) for k, v in obs.items()}
+        return torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
+
     @torch.no_grad()
     def act(self, obs, explore: bool = True) -> np.ndarray:
-        """One action ``(act_dim,)`` float32 in the action box for one observation ``(obs_dim,)``.
+        """One action ``(act_dim,)`` float32 in the action box for one observation.
 
         ``explore=True``: uniform random during the first ``learning_starts`` steps, then
-        ``clip(mu(s) + N(0, (0.1 bound)^2))``. ``explore=False``: ``mu(s)`` (evaluation, no noise).
+        ``clip(mu(s) + bound x N_t)`` (eq. 1 of seed 003). ``explore=False``: ``mu(s)`` (evaluation, no noise).
         """
         cfg = self.config
         if explore and self.num_steps < cfg.learning_starts:
             return self.rng.uniform(self._low_np, self._high_np).astype(np.float32)
-        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device).unsqueeze(0)
-        a = self.actor(obs_t)[0].cpu().numpy()
-        if explore and cfg.exploration_noise > 0:
-            a = a + cfg.exploration_noise * self._scale_np * self.rng.standard_normal(self.act_dim)
+        one = {k: v[None] for k, v in obs.items()} if self._dict_obs else np.asarray(obs)[None]
+        a = self.actor(self._obs_tensor(one))[0].float().cpu().numpy()
+        if explore and cfg.noise != "none" and cfg.noise_sigma > 0:
+            if self.noise is not None:
+                a = a + self._scale_np * self.noise.sample()
+            else:
+                a = a + cfg.noise_sigma * self._scale_np * self.rng.standard_normal(self.act_dim)
             a = np.clip(a, self._low_np, self._high_np)
         return a.astype(np.float32)
 
     def observe(self, obs, action, reward, next_obs, terminated, truncated) -> None:
         """Store ``(s, a, r, s', terminated, truncated)``; ``truncated`` is stored but never stops a bootstrap."""
-        self.buffer.add(
-            np.asarray(obs, np.float32),
-            np.asarray(action, np.float32),
-            float(reward),
-            np.asarray(next_obs, np.float32),
-            bool(terminated),
-            bool(truncated),
-        )
+        if not self._dict_obs:
+            obs, next_obs = np.asarray(obs, np.float32), np.asarray(next_obs, np.float32)
+        action = np.asarray(action, np.float32)
+        self.buffer.add(obs, action, float(reward), next_obs, bool(terminated), bool(truncated))
         self.num_steps += 1
 
     def on_episode_end(self) -> None:
-        """Gaussian exploration has no state to reset."""
+        """Restart the OU process at its mean for the next episode (Gaussian noise has no state)."""
+        if self.noise is not None:
+            self.noise.reset()
 
     # ---- learning ----
-    def _tensors(self, batch) -> tuple[torch.Tensor, ...]:
-        dev = self.device
-
+    def _tensors(self, batch) -> tuple:
         def t(x):
-            return torch.as_tensor(x, device=dev)
+            if isinstance(x, dict):
+                return {k: torch.as_tensor(v, device=self.device) for k, v in x.items()}
+            return torch.as_tensor(x, device=self.device)
 
         return t(batch.obs), t(batch.actions), t(batch.rewards), t(batch.next_obs), t(batch.terminated)
 
+    def current_lr(self) -> tuple[float, float]:
+        """Actor and critic learning rates after the step decay (x ``lr_decay`` every ``lr_decay_epochs``)."""
+        cfg = self.config
+        k = (self.num_updates // cfg.epoch_updates) // cfg.lr_decay_epochs if cfg.lr_decay_epochs > 0 else 0
+        return cfg.actor_lr * cfg.lr_decay**k, cfg.critic_lr * cfg.lr_decay**k
+
     @torch.no_grad()
-    def target(
-        self, next_obs: torch.Tensor, rewards: torch.Tensor, terminated: torch.Tensor, noise: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        """The critics' regression target y ``(B,)`` (Algorithm 1, lines 9-10).
+    def target(self, next_obs, rewards: torch.Tensor, terminated: torch.Tensor, noise: torch.Tensor | None = None):
+        """The critics' regression target y ``(B,)`` (Algorithm 1, lines 9-10; seed 003's eq. 3 with ``K = 1``).
 
         ``noise`` ``(B, act_dim)`` in action units replaces the draw from ``N(0, sigma~^2)`` (tests).
         """
-        mu_next = self.actor_target(next_obs)
-        if noise is None:
-            noise = torch.randn_like(mu_next) * self._policy_sigma
-        a_next = smoothed_target_action(mu_next, noise, self._noise_clip, self._low, self._high)  # a~
+        a_next = mu_next = self.actor_target(next_obs)
+        if noise is not None or self.config.policy_noise > 0:
+            if noise is None:
+                noise = torch.randn_like(mu_next) * self._policy_sigma
+            a_next = smoothed_target_action(mu_next, noise, self._noise_clip, self._low, self._high)  # a~
         q_next = self.critic_target(next_obs, a_next)  # (K, B): Q'_i(s', a~)
-        return clipped_double_q_target(rewards, terminated, q_next, self.config.gamma)
+        return clipped_double_q_target(rewards, terminated, q_next, self.config.gamma, self.config.reward_scale)
 
-    def critic_update(self, obs, actions, y) -> tuple[torch.Tensor, torch.Tensor]:
-        """One Adam step on ``sum_i mean_B (y - Q_i(s, a))^2``; returns (loss, mean Q) as 0-d tensors."""
-        q = self.critic(obs, actions)  # (K, B)
-        loss = (q - y).square().mean(dim=1).sum()
-        self._critic_flat.zero_grad()
-        loss.backward()
-        self.critic_opt.step()
-        return loss.detach(), q.detach().mean()
+    def critic_loss(self, obs, actions, y) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(loss, q)``: ``sum_i mean_B (y - Q_i(s, a))^2`` (a scalar; seed 003's eq. 4 with K = 1) and
+        ``Q_i(s, a)`` ``(K, B)`` on the replayed actions (eq. 2)."""
+        q = self.critic(obs, actions)
+        return (q - y).square().mean(dim=1).sum(), q
 
-    def actor_update(self, obs) -> torch.Tensor:
-        """One Adam step on ``-mean_B Q_1(s, mu(s))`` (the deterministic policy gradient), then soft targets."""
-        loss = -self.critic.q1(obs, self.actor(obs), detach_params=True).mean()
-        self._actor_flat.zero_grad()
+    def actor_loss(self, obs) -> torch.Tensor:
+        """``-mean_B Q_1(s, mu(s))`` (seed 003's eq. 5): the critic's weights are constants here, so the
+        gradient flows through ``Q_1`` into the actor only (the deterministic policy gradient)."""
+        return -self.critic.q1(obs, self.actor(obs), detach_params=True).mean()
+
+    def _step(self, opt, flat: FlatParams, loss: torch.Tensor) -> None:
+        flat.zero_grad()
         loss.backward()
-        self.actor_opt.step()
-        # theta' <- tau theta + (1 - tau) theta' (seeklib.targets.soft_update), on the two flat tensors
-        soft_update(self._critic_target_flat.module, self._critic_flat.module, self.config.tau)
-        soft_update(self._actor_target_flat.module, self._actor_flat.module, self.config.tau)
-        return loss.detach()
+        if self.config.max_grad_norm > 0:
+            nn.utils.clip_grad_norm_([flat.param], self.config.max_grad_norm)
+        opt.step()
 
     def learn(self, batch) -> None:
         """One iteration of Algorithm 1 on a ``Batch``: critic step; every ``policy_delay``-th, actor + targets."""
+        cfg = self.config
+        if cfg.lr_decay_epochs > 0:  # seed 003's step decay
+            self.actor_opt.param_groups[0]["lr"], self.critic_opt.param_groups[0]["lr"] = self.current_lr()
         obs, actions, rewards, next_obs, terminated = self._tensors(batch)
-        y = self.target(next_obs, rewards, terminated)
-        loss_q, q_mean = self.critic_update(obs, actions, y)
+        y = self.target(next_obs if cfg.target_state == "next" else obs, rewards, terminated)  # (B,)
+        loss_q, q = self.critic_loss(obs, actions, y)
+        self._step(self.critic_opt, self._critic_flat, loss_q)
         self.num_updates += 1
-        self._accumulate("critic", {"loss/critic": loss_q, "q/mean": q_mean})
-        if self.num_updates % self.config.policy_delay == 0:
-            loss_pi = self.actor_update(obs)
+        self._accumulate("critic", {"loss/critic": loss_q.detach(), "q/mean": q.detach().mean(), "y/mean": y.mean()})
+        if self.num_updates % cfg.policy_delay == 0:
+            loss_pi = self.actor_loss(obs)
+            self._step(self.actor_opt, self._actor_flat, loss_pi)
+            # theta' <- tau theta + (1 - tau) theta' (seeklib.targets.soft_update), on the flat tensors
+            soft_update(self._critic_target_flat.module, self._critic_flat.module, cfg.tau)
+            soft_update(self._actor_target_flat.module, self._actor_flat.module, cfg.tau)
             self.num_actor_updates += 1
-            self._accumulate("actor", {"loss/actor": loss_pi})
+            self._accumulate("actor", {"loss/actor": loss_pi.detach()})
 
     def _accumulate(self, group: str, values: dict[str, torch.Tensor]) -> None:
         for k, v in values.items():
@@ -364,24 +425,24 @@ class TD3Agent(BatchActing):
         return out
 
     def update(self, step: int) -> dict[str, float] | None:
-        """Called once per env step; learns once every ``train_freq`` steps after ``learning_starts``.
+        """Called once per env step; ``gradient_steps`` updates every ``train_freq`` steps after ``learning_starts``.
 
-        Returns ``{"loss/critic", "loss/actor", "q/mean"}`` averaged over the last ``log_interval`` updates
-        every ``log_interval`` updates, else ``None`` (reading a loss forces a sync; most steps skip it).
+        Returns ``{"loss/critic", "loss/actor", "q/mean", "y/mean"}`` averaged since the last return each time
+        ``num_updates`` passes a multiple of ``log_interval``, else ``None`` (reading a loss forces a sync).
         """
         cfg = self.config
         if self.num_steps < max(cfg.learning_starts, cfg.batch_size) or step % cfg.train_freq != 0:
             return None
-        self.learn(self.buffer.sample(cfg.batch_size))
-        if self.num_updates % cfg.log_interval == 0:
-            return self._drain()
-        return None
+        logged = self.num_updates // cfg.log_interval
+        for _ in range(cfg.gradient_steps):
+            self.learn(self.buffer.sample(cfg.batch_size))
+        return self._drain() if self.num_updates // cfg.log_interval > logged else None
 
-    # ---- evaluation helpers for the notebook ----
+    # ---- evaluation helpers for the notebooks ----
     @torch.no_grad()
     def q_values(self, obs, actions=None) -> np.ndarray:
-        """Critic estimates ``(n_critics, B)`` at ``actions`` (default ``mu(s)``) for observations ``(B, obs_dim)``."""
-        obs_t = torch.as_tensor(np.asarray(obs, np.float32), device=self.device)
+        """Critic estimates ``(n_critics, B)`` at ``actions`` (default ``mu(s)``) for a batch of observations."""
+        obs_t = self._obs_tensor(obs)
         a = (
             self.actor(obs_t)
             if actions is None
@@ -389,29 +450,34 @@ class TD3Agent(BatchActing):
         )
         return self.critic(obs_t, a).cpu().numpy()
 
-    # ---- checkpoints: tensors and plain data only (torch.load(weights_only=True)) ----
+    # ---- checkpoints: tensors and plain data only (torch.load(weights_only=True)); format: CheckpointMixin ----
     def state_dict(self) -> dict:
         """Nets, target nets, optimisers, counters and generator states (the buffer is saved by ``train``)."""
-        return {
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "actor_target": self.actor_target.state_dict(),
-            "critic_target": self.critic_target.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(),
-            "critic_opt": self.critic_opt.state_dict(),
-            "num_steps": self.num_steps,
-            "num_updates": self.num_updates,
-            "num_actor_updates": self.num_actor_updates,
-            "rng": rng_state(self.rng),
-            "buffer_rng": rng_state(self.buffer.rng),
-            "torch_rng": torch.get_rng_state(),
-        }
+        state = {name: getattr(self, name).state_dict() for name in _NETS_AND_OPTIMIZERS}
+        state.update(
+            num_steps=self.num_steps,
+            num_updates=self.num_updates,
+            num_actor_updates=self.num_actor_updates,
+            rng=rng_state(self.rng),
+            buffer_rng=rng_state(self.buffer.rng),
+            torch_rng=torch.get_rng_state(),
+        )
+        if self.noise is not None:
+            state["noise"] = {"rng": rng_state(self.noise.rng), "x": torch.as_tensor(self.noise.x)}
+        return state
 
     def load_state_dict(self, state: dict) -> None:
+        from seeklib.checkpoint import CheckpointError
+
+        if "num_actor_updates" not in state:
+            raise CheckpointError(
+                "this checkpoint was written by the DDPG agent of seeklib before DDPG became a configuration of "
+                "TD3Agent (its networks are laid out differently); train it again with this seeklib"
+            )
         for name in ("actor", "critic", "actor_target", "critic_target"):
             getattr(self, name).load_state_dict(state[name])
         for name in ("actor_opt", "critic_opt"):
-            getattr(self, name).load_state_dict(_flat_optimizer_state(state[name]))
+            getattr(self, name).load_state_dict(flat_optimizer_state(state[name]))
         self.num_steps = int(state["num_steps"])
         self.num_updates = int(state["num_updates"])
         self.num_actor_updates = int(state["num_actor_updates"])
@@ -419,40 +485,20 @@ class TD3Agent(BatchActing):
         set_rng_state(self.buffer.rng, state["buffer_rng"])
         if "torch_rng" in state:
             torch.set_rng_state(state["torch_rng"])
-
-    def checkpoint(self) -> dict:
-        """``{"algo", "config", "obs_space", "action_space", "seed", "state"}`` -- data only."""
-        from seeklib.checkpoint import space_to_dict
-
-        return {
-            "algo": self.algo,
-            "config": asdict(self.config),
-            "obs_space": space_to_dict(self.obs_space),
-            "action_space": space_to_dict(self.action_space),
-            "seed": self.seed,
-            "state": self.state_dict(),
-        }
+        if self.noise is not None and "noise" in state:
+            set_rng_state(self.noise.rng, state["noise"]["rng"])
+            self.noise.x = state["noise"]["x"].numpy().astype(np.float64)
 
     @classmethod
-    def from_checkpoint(cls, payload: dict, device: str = "auto") -> TD3Agent:
-        """Rebuild an agent from ``checkpoint()``'s payload (e.g. via ``seeklib.load_agent``)."""
-        from seeklib.checkpoint import space_from_dict
+    def upgrade_config(cls, fields: dict) -> dict:
+        """A checkpoint's config in this seeklib's field names (``exploration_noise`` became ``noise_sigma``)."""
+        fields = dict(fields)
+        if "exploration_noise" in fields:
+            fields["noise_sigma"] = fields.pop("exploration_noise")
+        return fields
 
-        names = {f.name for f in dataclasses.fields(TD3Config)}
-        config = TD3Config(**{k: v for k, v in payload["config"].items() if k in names})
-        agent = cls(
-            space_from_dict(payload["obs_space"]),
-            space_from_dict(payload["action_space"]),
-            config,
-            device=device,
-            seed=int(payload.get("seed", 0)),
-        )
-        agent.load_state_dict(payload["state"])
-        return agent
 
-    @classmethod
-    def default_config(cls) -> TD3Config:
-        return TD3Config()
+_NETS_AND_OPTIMIZERS = ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt")
 
 
 def value_estimate_bias(

@@ -307,7 +307,7 @@ def q_magnitudes(agent, n: int = 1024) -> dict[str, float]:
         batch = buffer.sample(min(n, len(buffer))).to_torch(agent.device)
     finally:
         buffer.rng = own
-    q = agent.critic(batch.obs, agent.actor(batch.obs))
+    q = agent.critic.q1(batch.obs, agent.actor(batch.obs))
     return {
         "q_mean": float(q.mean()),
         "q_abs_max": float(q.abs().max()),

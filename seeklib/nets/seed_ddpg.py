@@ -154,3 +154,39 @@ class SeedCritic(nn.Module):
         out = self.relu(self.fc1(out))
         out = self.relu(self.fc2(out))
         return self.fc3(out).squeeze(-1)
+
+
+class DictActor(nn.Module):
+    """Listing 1 behind the agents' calling convention: ``actor(obs)`` for ``obs = {"image", "sensor"}``, its
+    ``[-1, 1]`` output mapped linearly onto the action box ``[low, high]`` (``(B, action_dim)``)."""
+
+    def __init__(self, image_shape, action_dim: int, action_low=-1.0, action_high=1.0):
+        super().__init__()
+        self.net = SeedActor(image_shape, action_dim)
+        low = torch.as_tensor(action_low, dtype=torch.float32).expand(action_dim).clone()
+        high = torch.as_tensor(action_high, dtype=torch.float32).expand(action_dim).clone()
+        self.register_buffer("action_scale", (high - low) / 2)
+        self.register_buffer("action_bias", (high + low) / 2)
+
+    def forward(self, obs: dict) -> torch.Tensor:
+        return self.net(obs["image"], obs["sensor"]) * self.action_scale + self.action_bias
+
+
+class DictCritic(nn.Module):
+    """``n_critics`` listing-2 critics behind the convention of ``seeklib.nets.twin.TwinCritic``:
+    ``critic(obs, action) -> (K, B)`` and ``q1(obs, action, detach_params) -> (B,)``."""
+
+    def __init__(self, image_shape, action_dim: int, n_critics: int = 1):
+        super().__init__()
+        self.critics = nn.ModuleList(SeedCritic(image_shape, action_dim) for _ in range(n_critics))
+
+    def forward(self, obs: dict, action: torch.Tensor) -> torch.Tensor:
+        return torch.stack([c(obs["image"], obs["sensor"], action) for c in self.critics])
+
+    def q1(self, obs: dict, action: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
+        """The first critic; ``detach_params``: its weights as constants (gradients flow to ``action`` only)."""
+        first = self.critics[0]
+        if not detach_params:
+            return first(obs["image"], obs["sensor"], action)
+        params = {k: v.detach() for k, v in first.named_parameters()}
+        return torch.func.functional_call(first, params, (obs["image"], obs["sensor"], action))
