@@ -97,3 +97,14 @@ def test_one_layout_under_the_run_root(tmp_path, monkeypatch):
     monkeypatch.delenv("SEEKLIB_RUN_ROOT")
     assert run_root().name == "runs"
     json.dumps(str(run_root()))
+
+
+def test_a_new_agent_version_names_a_new_run_directory(tmp_path, monkeypatch):
+    """A change to what an agent computes bumps its ``version``, which names a new directory: cached runs of the
+    old code are not reused as if they were the new one's."""
+    from seeklib.agents.ddpg import DDPGAgent
+    from seeklib.experiments import source_seeking as ss
+
+    before = ss.variant_dir("v", {"tau": 0.005}, root=tmp_path)
+    monkeypatch.setattr(DDPGAgent, "version", DDPGAgent.version + 1)
+    assert ss.variant_dir("v", {"tau": 0.005}, root=tmp_path) != before

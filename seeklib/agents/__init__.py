@@ -36,6 +36,11 @@ def agent_classes(algo: str):
     return getattr(mod, agent_name), getattr(mod, config_name)
 
 
+def agent_version(algo: str) -> int:
+    """The ``version`` of ``algo``'s agent: bumped when a change alters its numbers for the same config and seed."""
+    return int(getattr(agent_classes(algo)[0], "version", 1))
+
+
 def make_agent(
     algo: str, obs_space: gym.Space, action_space: gym.Space, device: str = "auto", seed: int = 0, **overrides
 ):
@@ -58,4 +63,4 @@ def load_agent(path: str | Path, device: str = "auto"):
     return agent_cls.from_checkpoint(payload, device=device)
 
 
-__all__ = ["ALGOS", "agent_classes", "check_algo", "load_agent", "make_agent"]
+__all__ = ["ALGOS", "agent_classes", "agent_version", "check_algo", "load_agent", "make_agent"]

@@ -153,6 +153,7 @@ class D3QNAgent(CheckpointMixin):
     """
 
     algo = "d3qn"
+    version = 2  # 2: PER weights normalised by the batch maximum (was: the buffer's)
 
     @staticmethod
     def default_config() -> D3QNConfig:

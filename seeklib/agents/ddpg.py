@@ -62,6 +62,7 @@ class DDPGAgent(TD3Agent):
     """``TD3Agent`` with ``DDPGConfig`` defaults; its checkpoints name ``algo = "ddpg"``."""
 
     algo = "ddpg"
+    version = 2  # 2: a TD3Agent configuration (one-critic TwinCritic, actions in the env's units)
 
     @classmethod
     def default_config(cls) -> DDPGConfig:

@@ -74,6 +74,7 @@ class DQNAgent(BatchActing, CheckpointMixin):
     """DQN for vector observations and a ``Discrete`` action space."""
 
     algo = "dqn"
+    version = 1
 
     @staticmethod
     def default_config() -> DQNConfig:

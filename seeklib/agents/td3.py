@@ -239,6 +239,9 @@ class TD3Agent(CheckpointMixin, BatchActing):
     """
 
     algo = "td3"
+    #: bumped whenever a change alters what the agent computes for the same config and seed; it is part of the
+    #: spec that names a lesson's cached runs (``seeklib.runs.spec_hash``), so such a change retrains them
+    version = 1
 
     def __init__(self, obs_space: gym.Space, action_space: gym.Space, config=None, device: str = "auto", seed: int = 0):
         if not isinstance(action_space, gym.spaces.Box) or len(action_space.shape) != 1:

@@ -382,10 +382,12 @@ def variant_dir(
 ) -> Path:
     """``root/<name>_s<seed>-<hash>``: the run directory of ``run_variant``, named by everything the run computes
     (not its step budget, so a longer budget resumes it)."""
+    from seeklib.agents import agent_version
     from seeklib.runs import spec_hash
 
-    spec = {"config": config, "algo": algo, "obs_mode": obs_mode, "reward": reward, "env_kwargs": env_kwargs or {},
-            "seed": seed, "select_every": select_every, "select_forests": select_forests}  # fmt: skip
+    spec = {"config": config, "algo": algo, "version": agent_version(algo), "obs_mode": obs_mode, "reward": reward,
+            "env_kwargs": env_kwargs or {}, "seed": seed, "select_every": select_every,
+            "select_forests": select_forests}  # fmt: skip
     return Path(root) / f"{name}_s{seed}-{spec_hash(spec)}"
 
 
