@@ -199,28 +199,37 @@ def main(argv: list[str] | None = None) -> dict:
         help="also time seeklib.train.train end to end for this many learning steps (0: skip)",
     )
     p.add_argument("--threads", type=int, default=1, help="torch threads (1 on the shared machine)")
+    p.add_argument("--bf16", action="store_true", help="also time the seeklib loop with precision='bf16' forced")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
 
     from seeklib.agents.td3 import TD3Agent, TD3Config
+    from seeklib.device import native_bf16, use_bf16
+
+    cpu_device = torch.device("cpu")
+    auto_bf16 = use_bf16("auto", cpu_device)
+    print(
+        f"precision: native bf16 on this CPU: {native_bf16(cpu_device)}; precision='auto' chooses "
+        f"{'bf16' if auto_bf16 else 'fp32'} here ({torch.backends.cpu.get_cpu_capability()})"
+    )
+
+    def seeklib_loop(precision: str) -> Loop:
+        env = gym.make(args.env)
+        cfg = TD3Config(learning_starts=args.learning_starts, precision=precision)
+        return Loop(TD3Agent(env.observation_space, env.action_space, cfg, device="cpu", seed=0), env, False, 0)
 
     env_fast, env_plain = gym.make(args.env), gym.make(args.env)
-    fast = TD3Agent(
-        env_fast.observation_space,
-        env_fast.action_space,
-        TD3Config(learning_starts=args.learning_starts),
-        device="cpu",
-        seed=0,
-    )
     plain = PlainTD3(env_plain, learning_starts=args.learning_starts)
-    loops = {"plain": Loop(plain, env_plain, True, 0), "seeklib": Loop(fast, env_fast, False, 0)}
+    loops = {"plain": Loop(plain, env_plain, True, 0), "seeklib": seeklib_loop("fp32")}
+    if args.bf16:
+        loops["seeklib-bf16"] = seeklib_loop("bf16")  # forced: on a CPU without native bf16 it is emulated
     for loop in loops.values():  # fill the buffers with the random start phase, then warm up
         loop.run(args.learning_starts + 50)
 
-    times: dict[str, list[float]] = {"plain": [], "seeklib": []}
-    cpu: dict[str, list[float]] = {"plain": [], "seeklib": []}
+    times: dict[str, list[float]] = {name: [] for name in loops}
+    cpu: dict[str, list[float]] = {name: [] for name in loops}
     for r in range(args.rounds):
-        order = ("plain", "seeklib") if r % 2 == 0 else ("seeklib", "plain")
+        order = list(loops) if r % 2 == 0 else list(loops)[::-1]
         for name in order:
             wall, cpu_s = loops[name].run(args.steps)
             times[name].append(args.steps / wall)
@@ -232,9 +241,9 @@ def main(argv: list[str] | None = None) -> dict:
         f"env {args.env}, torch {torch.__version__}, {torch.get_num_threads()} thread(s), "
         f"{args.rounds} rounds x {args.steps} steps after {args.learning_starts} random steps"
     )
-    for name in ("plain", "seeklib"):
+    for name in loops:
         print(
-            f"  {name:8s} loop: {med[name]:7.1f} env steps/s (median; rounds: "
+            f"  {name:12s} loop: {med[name]:7.1f} env steps/s (median; rounds: "
             f"{', '.join(f'{x:.0f}' for x in times[name])}); {med_cpu[name]:7.1f} steps per CPU-second"
         )
     print(
@@ -264,7 +273,14 @@ def main(argv: list[str] | None = None) -> dict:
         "seeklib_steps_per_s": med["seeklib"],
         "speedup": med["seeklib"] / med["plain"],
         "paired_speedups": paired,
+        "auto_precision": "bf16" if auto_bf16 else "fp32",
     }
+    if "seeklib-bf16" in loops:
+        print(
+            f"  bf16 autocast against fp32, both seeklib: {med['seeklib-bf16'] / med['seeklib']:.2f}x "
+            f"(ratio of medians; < 1 where bf16 is emulated)"
+        )
+        result["bf16_over_fp32"] = med["seeklib-bf16"] / med["seeklib"]
 
     if args.train_loop_steps > 0:  # the real thing: seeklib.train.train with logging and the progress bar
         from seeklib.train import train

@@ -22,6 +22,32 @@ def resolve_device(device: str | torch.device = "auto") -> torch.device:
     raise ValueError(f"unknown device {device!r}; valid devices: {', '.join(DEVICES)}")
 
 
+PRECISIONS = ("auto", "bf16", "fp32")
+
+
+def native_bf16(device: torch.device) -> bool:
+    """True where bf16 matmuls/convolutions run in hardware: CUDA, or a CPU with AVX-512-BF16 or AMX.
+
+    Measured on an AVX2-only EPYC: the D3QN batch-32 update took ~5x longer under bf16 autocast than in fp32
+    (emulated bf16); on AMX CPUs it is ~2x faster.
+    """
+    if device.type == "cuda":
+        return True
+    try:
+        flags = open("/proc/cpuinfo").read()
+    except OSError:
+        return False
+    return any(f in flags for f in (" avx512_bf16", " amx_bf16"))
+
+
+def use_bf16(precision: str, device: torch.device) -> bool:
+    """Whether ``precision`` (``auto`` | ``bf16`` | ``fp32``) means bf16 autocast on ``device``: ``auto`` picks it
+    only where it is native (``native_bf16``), so an AVX2-only CPU stays in fp32 by itself."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
+    return precision == "bf16" or (precision == "auto" and native_bf16(device))
+
+
 def autocast_context(device: torch.device, enabled: bool = True):
     """bf16 autocast: on CPUs with AMX it makes convolutions ~2x faster; a no-op when disabled."""
     if not enabled:

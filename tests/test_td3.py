@@ -171,9 +171,9 @@ def _params(module):
     return [p.detach().clone() for p in module.parameters()]
 
 
-def _filled_agent(policy_delay=2, tau=0.005) -> TD3Agent:
+def _filled_agent(policy_delay=2, tau=0.005, **extra) -> TD3Agent:
     cfg = TD3Config(
-        hidden=(8, 8), learning_starts=0, batch_size=4, policy_delay=policy_delay, tau=tau, fused_adam=False
+        hidden=(8, 8), learning_starts=0, batch_size=4, policy_delay=policy_delay, tau=tau, fused_adam=False, **extra
     )
     agent = TD3Agent(
         gym.spaces.Box(-np.inf, np.inf, (3,), np.float32),
@@ -391,3 +391,30 @@ def test_per_layer_optimizer_state_converts_to_the_flat_layout():
     got = agent.critic_opt.state_dict()["state"][0]["exp_avg"]
     want = torch.cat([opt.state[p]["exp_avg"].reshape(-1) for p in net.parameters()])
     torch.testing.assert_close(got, want)
+
+
+def test_precision_auto_stays_fp32_without_native_bf16_and_bf16_keeps_outputs_in_fp32(monkeypatch):
+    """``auto`` is fp32 on a CPU without native bf16; forced ``bf16`` runs the hidden layers in bf16 but the
+    critic's output, the TD target, the losses and the weights stay fp32, and a step lands near the fp32 one."""
+    from seeklib import device as dev
+
+    monkeypatch.setattr(dev, "native_bf16", lambda d: False)
+    assert not TD3Agent(BOX1, ACT1, TD3Config(hidden=(4,), precision="auto"), device="cpu").bf16
+    monkeypatch.setattr(dev, "native_bf16", lambda d: True)
+    assert TD3Agent(BOX1, ACT1, TD3Config(hidden=(4,), precision="auto"), device="cpu").bf16
+    with pytest.raises(ValueError, match="valid: auto, bf16, fp32"):
+        TD3Config(precision="fp16").validate()
+
+    agents = {p: _filled_agent(precision=p) for p in ("fp32", "bf16")}
+    batch = agents["fp32"].buffer.sample(8)
+    obs, actions, rewards, next_obs, terminated = agents["bf16"]._tensors(batch)
+    with dev.autocast_context(agents["bf16"].device, True):
+        y = agents["bf16"].target(next_obs, rewards, terminated)
+        loss, q = agents["bf16"].critic_loss(obs, actions, y)
+    assert y.dtype == q.dtype == loss.dtype == torch.float32
+    for p in ("fp32", "bf16"):
+        torch.manual_seed(0)  # the same target-smoothing draw for both
+        agents[p].learn(batch)
+    assert all(t.dtype == torch.float32 for t in agents["bf16"].critic.parameters())
+    for a, b in zip(agents["fp32"].critic.parameters(), agents["bf16"].critic.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=2e-3)  # one Adam step moves each weight by ~lr = 3e-4

@@ -33,27 +33,11 @@ import torch.nn.functional as F
 
 from seeklib.agents.base import CheckpointMixin, rng_state, set_rng_state
 from seeklib.buffers.frame_buffer import FrameReplayBuffer, PrioritizedFrameReplayBuffer
-from seeklib.device import autocast_context, resolve_device
+from seeklib.device import PRECISIONS, autocast_context, native_bf16, resolve_device, use_bf16  # noqa: F401 (native_bf16: re-exported for lesson 05)
 from seeklib.nets.atari import DuelingQNetwork
 from seeklib.targets import hard_update
 
 EPS_SCHEDULES = ("modern", "seed")
-PRECISIONS = ("auto", "bf16", "fp32")
-
-
-def native_bf16(device: torch.device) -> bool:
-    """True where bf16 matmuls/convolutions run in hardware: CUDA, or a CPU with AVX-512-BF16 or AMX.
-
-    Measured on an AVX2-only EPYC: the batch-32 update took ~5x longer under bf16 autocast than in fp32
-    (emulated bf16); on AMX CPUs it is ~2x faster (NOTES.md).
-    """
-    if device.type == "cuda":
-        return True
-    try:
-        flags = open("/proc/cpuinfo").read()
-    except OSError:
-        return False
-    return any(f in flags for f in (" avx512_bf16", " amx_bf16"))
 
 
 SEED_EPS_HOLD_STEPS = 50_000  # seed 004, modification 3: epsilon = 1 for the first 50,000 steps
@@ -184,7 +168,7 @@ class D3QNAgent(CheckpointMixin):
         torch.manual_seed(seed)
         cfg = self.config
         self.q = DuelingQNetwork(self.n_actions, cfg.hidden, cfg.dueling, obs_space.shape[0]).to(self.device)
-        self.bf16 = cfg.precision == "bf16" or (cfg.precision == "auto" and native_bf16(self.device))
+        self.bf16 = use_bf16(cfg.precision, self.device)
         # channels-last (NHWC) convolutions: faster with bf16 on AMX and still ~10 % faster in fp32 on AVX2 (CPU time)
         self.q.torso.channels_last = self.device.type == "cpu" or self.bf16
         if self.q.torso.channels_last:

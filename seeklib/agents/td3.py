@@ -43,7 +43,7 @@ import torch
 from torch import nn
 
 from seeklib.agents.base import BatchActing, CheckpointMixin, rng_state, set_rng_state
-from seeklib.device import resolve_device
+from seeklib.device import PRECISIONS, autocast_context, resolve_device, use_bf16
 from seeklib.nets.flat import FlatParams, flat_optimizer_state
 from seeklib.targets import soft_update
 
@@ -116,13 +116,24 @@ class TD3Config:
     """``update`` returns averaged losses every this many updates (``None`` otherwise: fewer syncs)."""
     fused_adam: bool = True
     """use ``torch.optim.Adam(fused=True)`` (same maths, one kernel for all parameters)."""
+    precision: str = "fp32"
+    """``fp32``; ``bf16``: autocast the hidden layers' matrix products to bf16, keeping in fp32 the critics' output
+    layer, the TD target, the losses and the weights the optimiser steps; ``auto``: bf16 only where the hardware
+    has it (CUDA, AMX / AVX-512-BF16 CPUs; ``seeklib.device.native_bf16``), else fp32. fp32 stays the default
+    until lesson 06 shows bf16 runs within the fp32 seeds' spread on Hopper."""
 
     def __post_init__(self):
         self.hidden = tuple(int(h) for h in self.hidden)
 
     def validate(self):
         """Raise ``ValueError`` naming the valid values when a field is out of range; returns ``self``."""
-        for name, valid in (("optimizer", OPTIMIZERS), ("noise", NOISES), ("target_state", TARGET_STATES)):
+        choices = (
+            ("optimizer", OPTIMIZERS),
+            ("noise", NOISES),
+            ("target_state", TARGET_STATES),
+            ("precision", PRECISIONS),
+        )
+        for name, valid in choices:
             if getattr(self, name) not in valid:
                 raise ValueError(f"unknown {name} {getattr(self, name)!r}; valid: {', '.join(valid)}")
         if not 0.0 <= self.gamma < 1.0:
@@ -256,6 +267,7 @@ class TD3Agent(CheckpointMixin, BatchActing):
         cfg = self.config
         self.obs_space, self.action_space = obs_space, action_space
         self.device = resolve_device(device)
+        self.bf16 = use_bf16(cfg.precision, self.device)  # what "auto" chose here
         self.seed = int(seed)
         self.act_dim = int(action_space.shape[0])
         self._dict_obs = isinstance(obs_space, gym.spaces.Dict)
@@ -368,7 +380,7 @@ class TD3Agent(CheckpointMixin, BatchActing):
 
         ``noise`` ``(B, act_dim)`` in action units replaces the draw from ``N(0, sigma~^2)`` (tests).
         """
-        a_next = mu_next = self.actor_target(next_obs)
+        a_next = mu_next = self.actor_target(next_obs).float()
         if noise is not None or self.config.policy_noise > 0:
             if noise is None:
                 noise = torch.randn_like(mu_next) * self._policy_sigma
@@ -385,7 +397,7 @@ class TD3Agent(CheckpointMixin, BatchActing):
     def actor_loss(self, obs) -> torch.Tensor:
         """``-mean_B Q_1(s, mu(s))`` (seed 003's eq. 5): the critic's weights are constants here, so the
         gradient flows through ``Q_1`` into the actor only (the deterministic policy gradient)."""
-        return -self.critic.q1(obs, self.actor(obs), detach_params=True).mean()
+        return -self.critic.q1(obs, self.actor(obs).float(), detach_params=True).mean()
 
     def _step(self, opt, flat: FlatParams, loss: torch.Tensor) -> None:
         flat.zero_grad()
@@ -400,13 +412,15 @@ class TD3Agent(CheckpointMixin, BatchActing):
         if cfg.lr_decay_epochs > 0:  # seed 003's step decay
             self.actor_opt.param_groups[0]["lr"], self.critic_opt.param_groups[0]["lr"] = self.current_lr()
         obs, actions, rewards, next_obs, terminated = self._tensors(batch)
-        y = self.target(next_obs if cfg.target_state == "next" else obs, rewards, terminated)  # (B,)
-        loss_q, q = self.critic_loss(obs, actions, y)
+        with autocast_context(self.device, self.bf16):  # hidden layers only: outputs, y and losses are fp32
+            y = self.target(next_obs if cfg.target_state == "next" else obs, rewards, terminated)  # (B,)
+            loss_q, q = self.critic_loss(obs, actions, y)
         self._step(self.critic_opt, self._critic_flat, loss_q)
         self.num_updates += 1
         self._accumulate("critic", {"loss/critic": loss_q.detach(), "q/mean": q.detach().mean(), "y/mean": y.mean()})
         if self.num_updates % cfg.policy_delay == 0:
-            loss_pi = self.actor_loss(obs)
+            with autocast_context(self.device, self.bf16):
+                loss_pi = self.actor_loss(obs)
             self._step(self.actor_opt, self._actor_flat, loss_pi)
             # theta' <- tau theta + (1 - tau) theta' (seeklib.targets.soft_update), on the flat tensors
             soft_update(self._critic_target_flat.module, self._critic_flat.module, cfg.tau)
