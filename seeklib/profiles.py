@@ -356,10 +356,12 @@ BUDGETS["05_d3qn_atari"] = {
 }
 
 # ---- 06_td3_mujoco ------------------------------------------------------------------------------
-# bias_*: the DDPG-vs-TD3 overestimation experiment on Hopper (Q vs Monte-Carlo return every bias_chunk steps);
-# curve runs: one run directory per (env, seed) under run_root; "resume" continues one with a checkpoint.
-# Measured here: ~12 ms per TD3 update at 256-256 on one idle core (more when the cores are shared), so the
-# report profile needs about 6 h of one core, not 2 h; see the notebook.
+# bias_*: the DDPG-vs-TD3 overestimation experiment on Hopper (Q vs Monte-Carlo return every bias_chunk steps),
+# over bias_seeds; curve runs: one run directory per (env, seed) through run_grid, under the run root
+# (seeklib.runs.lesson_runs), cached when finished and resumed from their checkpoint when stopped; "workers" of
+# them at once. The report trains the seed's (and the TD3 paper's) 1M steps with the TD3 repository's and
+# CleanRL's 25k random start steps. Measured: ~10 ms of one core per TD3 step at 256-256 (83-97 steps per
+# CPU-second on an AVX2 EPYC), so the report's six 1M-step runs take ~20 core-hours.
 # fmt: off
 _TD3_TINY = {"hidden": [32, 32], "batch_size": 32}
 BUDGETS["06_td3_mujoco"] = {
@@ -367,29 +369,27 @@ BUDGETS["06_td3_mujoco"] = {
         "bias_steps": 400, "bias_chunk": 200, "bias_learning_starts": 150, "bias_episodes": 1,
         "bias_agent": _TD3_TINY, "envs": ["Hopper-v5", "Humanoid-v5"], "seeds": [0],
         "total_steps": {"Hopper-v5": 300, "Humanoid-v5": 200}, "learning_starts": 100, "curve_agent": _TD3_TINY,
-        "eval_every": 100, "eval_episodes": 1, "gif_frames": 6, "gif_size": 64,
-        "run_root": "build/runs/06_td3_mujoco/smoke", "resume": False,
+        "eval_every": 100, "eval_episodes": 1, "gif_frames": 6, "gif_size": 64, "bias_seeds": [0], "workers": 1,
     },
     "tutorial": {
         "bias_steps": 6_000, "bias_chunk": 1_000, "bias_learning_starts": 1_000, "bias_episodes": 2,
         "bias_agent": {}, "envs": ["Hopper-v5", "Humanoid-v5"], "seeds": [0],
         "total_steps": {"Hopper-v5": 12_000, "Humanoid-v5": 4_000}, "learning_starts": 2_000, "curve_agent": {},
-        "eval_every": 2_000, "eval_episodes": 3, "gif_frames": 100, "gif_size": 160,
-        "run_root": "build/runs/06_td3_mujoco/tutorial", "resume": False,
+        "eval_every": 2_000, "eval_episodes": 3, "gif_frames": 100, "gif_size": 160, "bias_seeds": [0], "workers": 2,
     },
     "report": {
         "bias_steps": 50_000, "bias_chunk": 5_000, "bias_learning_starts": 10_000, "bias_episodes": 5,
         "bias_agent": {}, "envs": ["Hopper-v5", "Humanoid-v5"], "seeds": [0, 1, 2],
-        "total_steps": {"Hopper-v5": 300_000, "Humanoid-v5": 300_000}, "learning_starts": 10_000,
+        "total_steps": {"Hopper-v5": 1_000_000, "Humanoid-v5": 1_000_000}, "learning_starts": 25_000,
         "curve_agent": {}, "eval_every": 5_000, "eval_episodes": 10, "gif_frames": 200, "gif_size": 240,
-        "run_root": "runs/06_td3_mujoco", "resume": True,
+        "bias_seeds": [0, 1, 2], "workers": 2,
     },
     "paper": {
         "bias_steps": 200_000, "bias_chunk": 10_000, "bias_learning_starts": 25_000, "bias_episodes": 10,
         "bias_agent": {}, "envs": ["Hopper-v5", "Humanoid-v5"], "seeds": [0, 1, 2, 3, 4],
         "total_steps": {"Hopper-v5": 1_000_000, "Humanoid-v5": 1_000_000}, "learning_starts": 25_000,
         "curve_agent": {}, "eval_every": 5_000, "eval_episodes": 10, "gif_frames": 300, "gif_size": 240,
-        "run_root": "runs/06_td3_mujoco", "resume": True,
+        "bias_seeds": [0, 1, 2, 3, 4], "workers": 2,
     },
 }
 # fmt: on

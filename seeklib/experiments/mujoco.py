@@ -1,0 +1,69 @@
+"""What lesson 06 measures on MuJoCo: its grid of TD3 runs, and the critic's overestimation (TD3 paper, Fig. 1).
+
+The runs are ``seeklib.train.train`` through ``seeklib.experiments.grid.run_grid`` (so the report's 1M-step runs
+resume after a stop and can go to Ray); the overestimation curve is one ``train`` call with an ``Evaluation``
+callback that measures ``value_estimate_bias`` every ``every`` steps. This module only composes them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pandas as pd
+
+from seeklib.experiments.grid import RunSpec
+
+#: TD3Config overrides of the overestimation experiment: DDPG is TD3 with its three fixes switched off.
+BIAS_VARIANTS: dict[str, dict[str, Any]] = {
+    "ddpg": {"n_critics": 1, "policy_delay": 1, "policy_noise": 0.0},
+    "td3": {},
+}
+
+
+def main_specs(budget: dict) -> list[RunSpec]:
+    """One ``RunSpec`` per environment and seed of ``budget["envs"]`` / ``["seeds"]`` (the lesson's curves)."""
+    return [
+        RunSpec(
+            name=f"{env_id}__td3",
+            algo="td3",
+            env_id=env_id,
+            seed=seed,
+            total_steps=budget["total_steps"][env_id],
+            overrides={"learning_starts": budget["learning_starts"], **budget["curve_agent"]},
+            eval_every=budget["eval_every"],
+            eval_episodes=budget["eval_episodes"],
+        )
+        for env_id in budget["envs"]
+        for seed in budget["seeds"]
+    ]
+
+
+def bias_curve(
+    overrides: dict[str, Any],
+    seed: int,
+    total_steps: int,
+    every: int,
+    episodes: int,
+    env_id: str = "Hopper-v5",
+    **config: Any,
+) -> pd.DataFrame:
+    """Train TD3 with ``overrides`` (and ``config``) for ``total_steps`` and, every ``every`` steps once it has
+    learned, measure its critic against the true return (``value_estimate_bias`` over ``episodes`` noise-free
+    episodes). One row per measurement: ``step``, ``q_estimate``, ``mc_return``, ``bias``, ``states``."""
+    import gymnasium as gym
+
+    from seeklib.agents.td3 import TD3Agent, TD3Config, value_estimate_bias
+    from seeklib.train import Evaluation, train
+
+    env, eval_env = gym.make(env_id), gym.make(env_id)
+    agent = TD3Agent(env.observation_space, env.action_space, TD3Config(**config, **overrides), device="cpu", seed=seed)
+    rows: list[dict[str, float]] = []
+
+    def measure(agent) -> dict[str, float]:
+        if agent.num_updates:  # before the first update the critic is its random initialisation
+            rows.append({"step": agent.num_steps, **value_estimate_bias(agent, eval_env, episodes)})
+        return {}
+
+    train(agent, env_id, total_steps, None, eval_every=0, seed=seed, progress=False,
+          callbacks=[Evaluation(every, measure)])  # fmt: skip
+    return pd.DataFrame(rows, columns=["step", "q_estimate", "mc_return", "bias", "states"])
