@@ -276,3 +276,46 @@ def test_td3_checkpoints_with_the_former_exploration_noise_field_still_load():
     payload["config"].pop("noise")
     clone = TD3Agent.from_checkpoint(payload, device="cpu")
     assert clone.config.noise_sigma == pytest.approx(0.2) and clone.seed == 4
+
+
+# ---- the wiring of seed 003's options inside the shared agent -------------------------------------------------
+def test_ou_exploration_is_mu_plus_the_bound_times_an_ou_process_reset_each_episode():
+    from seeklib.noise import OrnsteinUhlenbeckNoise
+
+    box = gym.spaces.Box(-2.0, 2.0, (2,), np.float32)
+    cfg = DDPGConfig(hidden=[8], learning_starts=0, noise="ou", noise_sigma=0.3, ou_theta=0.5, ou_dt=0.1)
+    agent = DDPGAgent(gym.spaces.Box(-1, 1, (3,), np.float32), box, cfg, device="cpu", seed=7)
+    ref = OrnsteinUhlenbeckNoise(2, theta=0.5, sigma=0.3, dt=0.1, form="standard", seed=7)
+    o = np.array([0.1, -0.2, 0.3], np.float32)
+    mu = agent.act(o, explore=False)
+    for _episode in range(2):
+        for _ in range(5):
+            want = np.clip(mu + 2.0 * ref.sample(), -2.0, 2.0)  # the bound (half-width) is 2
+            np.testing.assert_allclose(agent.act(o, explore=True), want, rtol=1e-6, atol=1e-6)
+        agent.on_episode_end()
+        ref.reset()
+    seed_form = DDPGAgent(gym.spaces.Box(-1, 1, (3,), np.float32), box, DDPGConfig(hidden=[8], noise="ou_seed"))
+    assert seed_form.noise.form == "seed"
+    quiet = DDPGAgent(gym.spaces.Box(-1, 1, (3,), np.float32), box,
+                      DDPGConfig(hidden=[8], learning_starts=0, noise="none"), device="cpu")  # fmt: skip
+    assert np.array_equal(quiet.act(o, explore=True), quiet.act(o, explore=False))
+
+
+def test_reward_scale_enters_the_agents_target():
+    y = critic_loss(fixed_agent(reward_scale=0.1), fixed_batch())["y"]
+    assert y[1].item() == pytest.approx(0.1 * -0.5)  # terminated: y = reward_scale * R
+    assert y[0].item() == pytest.approx(0.1 * 1.0 + 0.9 * (1.0 + math.tanh(1.0)), abs=1e-6)
+
+
+def test_optimizer_options_reach_the_optimizers_and_the_lr_decays_inside_learn():
+    agent = DDPGAgent(OBS, ACT, DDPGConfig(optimizer="sgd_momentum", momentum=0.8, weight_decay=1e-3,
+                                           epoch_updates=10, hidden=[4]), device="cpu")  # fmt: skip
+    assert isinstance(agent.critic_opt, torch.optim.SGD) and agent.critic_opt.param_groups[0]["momentum"] == 0.8
+    assert agent.critic_opt.param_groups[0]["weight_decay"] == 1e-3
+    assert agent.actor_opt.param_groups[0]["weight_decay"] == 0.0  # the L2 penalty is the critic's only
+    agent.num_updates = 1_000  # 100 epochs of 10 updates: the next learn() steps with lr x 0.1
+    agent.learn(fixed_batch())
+    assert agent.actor_opt.param_groups[0]["lr"] == pytest.approx(2e-4)
+    assert agent.critic_opt.param_groups[0]["lr"] == pytest.approx(2e-4)
+    adam = DDPGAgent(OBS, ACT, DDPGConfig(optimizer="adam", hidden=[4]), device="cpu")
+    assert isinstance(adam.actor_opt, torch.optim.Adam)
