@@ -470,7 +470,8 @@ class TD3Agent(CheckpointMixin, BatchActing):
     # ---- checkpoints: tensors and plain data only (torch.load(weights_only=True)); format: CheckpointMixin ----
     def state_dict(self) -> dict:
         """Nets, target nets, optimisers, counters and generator states (the buffer is saved by ``train``)."""
-        state = {name: getattr(self, name).state_dict() for name in _NETS_AND_OPTIMIZERS}
+        nets = ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt")
+        state = {name: getattr(self, name).state_dict() for name in nets}
         state.update(
             num_steps=self.num_steps,
             num_updates=self.num_updates,
@@ -514,8 +515,6 @@ class TD3Agent(CheckpointMixin, BatchActing):
             fields["noise_sigma"] = fields.pop("exploration_noise")
         return fields
 
-
-_NETS_AND_OPTIMIZERS = ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt")
 
 
 def value_estimate_bias(
