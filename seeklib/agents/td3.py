@@ -516,7 +516,6 @@ class TD3Agent(CheckpointMixin, BatchActing):
         return fields
 
 
-
 def value_estimate_bias(
     agent: TD3Agent, env: gym.Env, episodes: int = 5, seed: int = 2_000_000, horizon: int | None = None
 ) -> dict[str, float]:
