@@ -186,6 +186,31 @@ class Loop:
         return time.perf_counter() - t0, time.process_time() - c0
 
 
+class StackedLoop:
+    """``K`` seeds in one ``SeedStack``: each seed acts in its own env, then one stacked update for all seeds.
+    (In one thread, so the stack's update is called directly rather than through ``agent.update``.)"""
+
+    def __init__(self, agents, envs):
+        from seeklib.agents.seed_stack import SeedStack
+
+        self.stack, self.envs = SeedStack(agents), envs
+        self.obs = [env.reset(seed=k)[0] for k, env in enumerate(envs)]
+        self.moving = list(range(len(agents)))
+
+    def run(self, n: int) -> tuple[float, float]:
+        agents, cfg = self.stack.agents, self.stack.config
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            for k, (agent, env) in enumerate(zip(agents, self.envs)):
+                action = agent.act(self.obs[k])
+                next_obs, reward, terminated, truncated, _ = env.step(action)
+                agent.observe(self.obs[k], action, reward, next_obs, terminated, truncated)
+                self.obs[k] = env.reset()[0] if terminated or truncated else next_obs
+            if agents[0].num_steps >= cfg.learning_starts:
+                self.stack.learn([a.buffer.sample(cfg.batch_size) for a in agents], self.moving)
+        return time.perf_counter() - t0, time.process_time() - c0
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="Hopper-v5", help="a continuous-action gymnasium id (default Hopper-v5)")
@@ -200,6 +225,8 @@ def main(argv: list[str] | None = None) -> dict:
     )
     p.add_argument("--threads", type=int, default=1, help="torch threads (1 on the shared machine)")
     p.add_argument("--bf16", action="store_true", help="also time the seeklib loop with precision='bf16' forced")
+    stacks = "also time K seeds in one SeedStack (steps/s per seed), fp32 and, where native, bf16"
+    p.add_argument("--stacks", type=int, nargs="*", default=[1, 3, 5], metavar="K", help=stacks)
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
 
@@ -223,6 +250,17 @@ def main(argv: list[str] | None = None) -> dict:
     loops = {"plain": Loop(plain, env_plain, True, 0), "seeklib": seeklib_loop("fp32")}
     if args.bf16:
         loops["seeklib-bf16"] = seeklib_loop("bf16")  # forced: on a CPU without native bf16 it is emulated
+    # stacked bf16 only where it is native (--bf16 forces it): emulated, it runs at a few steps/s
+    stack_precisions = ["fp32"] + (["bf16"] if auto_bf16 or args.bf16 else [])
+    if args.stacks and not auto_bf16:
+        print(f"stacked loops: {' and '.join(stack_precisions)} (no native bf16 here: the stacked bf16 loop "
+              f"{'is forced by --bf16' if args.bf16 else 'is skipped'})")  # fmt: skip
+    for k in args.stacks:
+        for precision in stack_precisions:
+            envs = [gym.make(args.env) for _ in range(k)]
+            cfg = TD3Config(learning_starts=args.learning_starts, precision=precision)
+            agents = [TD3Agent(envs[0].observation_space, envs[0].action_space, cfg, "cpu", seed=i) for i in range(k)]
+            loops[f"stack{k}-{precision}"] = StackedLoop(agents, envs)
     for loop in loops.values():  # fill the buffers with the random start phase, then warm up
         loop.run(args.learning_starts + 50)
 
@@ -241,10 +279,19 @@ def main(argv: list[str] | None = None) -> dict:
         f"env {args.env}, torch {torch.__version__}, {torch.get_num_threads()} thread(s), "
         f"{args.rounds} rounds x {args.steps} steps after {args.learning_starts} random steps"
     )
+    seeds = {name: len(loop.stack) if isinstance(loop, StackedLoop) else 1 for name, loop in loops.items()}
     for name in loops:
+        per = " per seed" if seeds[name] > 1 else ""
         print(
-            f"  {name:12s} loop: {med[name]:7.1f} env steps/s (median; rounds: "
-            f"{', '.join(f'{x:.0f}' for x in times[name])}); {med_cpu[name]:7.1f} steps per CPU-second"
+            f"  {name:12s} loop: {med[name]:7.1f} env steps/s{per} (median; rounds: "
+            f"{', '.join(f'{x:.0f}' for x in times[name])}); {med_cpu[name]:7.1f} steps per CPU-second{per}"
+        )
+    for name in (n for n in loops if n.startswith("stack")):  # what K seeds in one stack give, all seeds together
+        total = seeds[name] * med[name]
+        print(
+            f"  {name:12s}: {seeds[name]} seeds x {med[name]:.1f} = {total:.1f} seed-steps/s, "
+            f"{total / med['plain']:.2f}x the plain single-seed fp32 loop, {total / med['seeklib']:.2f}x the "
+            f"seeklib loop (seeds one after another)"
         )
     print(
         f"  speed-up: {med['seeklib'] / med['plain']:.2f}x (ratio of medians); per round "
@@ -274,6 +321,8 @@ def main(argv: list[str] | None = None) -> dict:
         "speedup": med["seeklib"] / med["plain"],
         "paired_speedups": paired,
         "auto_precision": "bf16" if auto_bf16 else "fp32",
+        # seed-steps per second of K stacked seeds (all seeds together) over the plain single-seed loop's steps/s
+        "stacked_over_plain": {n: seeds[n] * med[n] / med["plain"] for n in loops if n.startswith("stack")},
     }
     if "seeklib-bf16" in loops:
         print(

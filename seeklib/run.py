@@ -3,8 +3,10 @@
 Discrete action spaces default to D3QN, continuous ones to TD3, ``seeklib/SourceSeeking-v0`` to DDPG.
 A run directory (default ``$SEEKLIB_RUN_ROOT/<env>__<algo>__<seed>``, the root ``runs/`` unless set) receives
 config.json, provenance.json, progress.csv, eval.csv and checkpoint.pt; ``--resume`` continues from its
-checkpoint and refuses a run whose config differs. SIGTERM or SIGINT write a last checkpoint and stop (exit
-status 128 + signal). Bad names or values end with one line that lists what is valid, and exit status 2.
+checkpoint and refuses a run whose config differs. ``--seeds 0 1 2`` (TD3, DDPG) trains several seeds in one
+process with their updates stacked (``seeklib.agents.seed_stack``), one ordinary run directory per seed.
+SIGTERM or SIGINT write a last checkpoint and stop (exit status 128 + signal). Bad names or values end with one
+line that lists what is valid, and exit status 2.
 """
 
 from __future__ import annotations
@@ -56,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", choices=list(ALGOS), default=None, help="default: by action space")
     p.add_argument("--total_steps", type=int, default=None, help="environment steps (default: the agent's)")
     p.add_argument("--seed", type=int, default=0)
+    stacked = "TD3/DDPG: train these seeds in one process, updates stacked (a run directory each)"
+    p.add_argument("--seeds", type=int, nargs="+", default=None, metavar="S", help=stacked)
     p.add_argument("--run_dir", default=None, help="default $SEEKLIB_RUN_ROOT/<env>__<algo>__<seed> (root: runs/)")
     p.add_argument("--resume", action="store_true", help="continue from run_dir/checkpoint.pt")
     p.add_argument("--device", default="auto", choices=list(DEVICES))
@@ -108,14 +112,29 @@ def main(argv: list[str] | None = None) -> int:
     algo = args.algo or default_algo(args.env_name, probe)
     from seeklib.runs import ConfigMismatchError, run_root
 
-    run_dir = Path(args.run_dir or run_root() / f"{args.env_name.replace('/', '_')}__{algo}__{args.seed}")
-    print(f"run directory: {run_dir.resolve()}{' (resuming)' if args.resume else ''}", flush=True)
+    seeds = args.seeds or [args.seed]
+    if args.seeds is not None:
+        if algo not in ("td3", "ddpg"):
+            parser.error(f"--seeds stacks TD3 and DDPG only, not {algo}; train one --seed per run")
+        if args.run_dir is not None:
+            parser.error("--run_dir names one run; with --seeds each seed gets $SEEKLIB_RUN_ROOT/<env>__<algo>__<seed>")
+        if len(set(seeds)) != len(seeds):
+            parser.error(f"--seeds must differ, got {seeds}")
+    run_dirs = [Path(args.run_dir or run_root() / f"{args.env_name.replace('/', '_')}__{algo}__{s}") for s in seeds]
+    for run_dir in run_dirs:
+        print(f"run directory: {run_dir.resolve()}{' (resuming)' if args.resume else ''}", flush=True)
     try:
-        agent = make_agent(
-            algo, probe.observation_space, probe.action_space, device=args.device, seed=args.seed, **overrides
-        )
+        agents = [
+            make_agent(algo, probe.observation_space, probe.action_space, device=args.device, seed=s, **overrides)
+            for s in seeds
+        ]
+        if args.seeds is not None:
+            from seeklib.agents.seed_stack import SeedStack
+
+            SeedStack.check(agents)
     except (ValueError, TypeError) as err:
         parser.error(str(err))
+    agent, run_dir = agents[0], run_dirs[0]
     probe.close()
     total_steps = args.total_steps or getattr(agent.config, "total_steps", None) or 1_000_000
     if algo == "d3qn":  # vectorised ALE loop of its own (several games stepped together in C++)
@@ -143,27 +162,31 @@ def main(argv: list[str] | None = None) -> int:
         except ConfigMismatchError as err:
             parser.error(str(err))
     else:
+        from seeklib.train import train_stacked
+
+        common = dict(
+            eval_every=args.eval_every or 5_000,
+            eval_episodes=args.eval_episodes,
+            resume=args.resume,
+            checkpoint_every=args.checkpoint_every,
+            progress=not args.no_progress,
+            extra_config={"env_name": args.env_name, "env_kwargs": env_kwargs},
+        )
+        make = lambda train: make_env(args.env_name, train=train, **env_kwargs)  # noqa: E731
         try:
-            result = train(
-                agent,
-                lambda train: make_env(args.env_name, train=train, **env_kwargs),
-                total_steps,
-                run_dir,
-                eval_every=args.eval_every or 5_000,
-                eval_episodes=args.eval_episodes,
-                seed=args.seed,
-                resume=args.resume,
-                checkpoint_every=args.checkpoint_every,
-                progress=not args.no_progress,
-                extra_config={"env_name": args.env_name, "env_kwargs": env_kwargs},
-            )
+            if args.seeds is None:
+                results = [train(agent, make, total_steps, run_dir, seed=args.seed, **common)]
+            else:
+                results = train_stacked(agents, make, total_steps, run_dirs, **common)
         except ConfigMismatchError as err:
             parser.error(str(err))
-    ev = result.get("last_eval") or {}
-    print(
-        f"{algo} on {args.env_name}: {result['step']} steps, {result['episodes']} episodes, "
-        f"eval return {ev.get('eval_return_mean', float('nan')):.2f} -> {run_dir}"
-    )
+        result = results[0]
+    for s, r, d in zip(seeds, results if algo != "d3qn" else [result], run_dirs):
+        ev = r.get("last_eval") or {}
+        print(
+            f"{algo} on {args.env_name}, seed {s}: {r['step']} steps, {r['episodes']} episodes, "
+            f"eval return {ev.get('eval_return_mean', float('nan')):.2f} -> {d}"
+        )
     if result.get("stopped"):  # stopped by SIGTERM / SIGINT after its last checkpoint
         return 128 + int(result.get("signum") or 15)
     return 0

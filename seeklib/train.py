@@ -225,6 +225,7 @@ def train(
     tensorboard: bool = False,
     extra_config: dict | None = None,
     callbacks: Sequence[Callback] = (),
+    stop: Any = None,
     _stop_at: int | None = None,
 ) -> dict[str, Any]:
     """Train ``agent`` for ``total_steps`` environment steps (summed over the environments).
@@ -246,11 +247,15 @@ def train(
         log_every: steps between rows of averaged losses in ``progress.csv`` (and one for the last, shorter window).
         save_buffer: also checkpoint the replay buffer (``replay-<step>.pt``, named by the checkpoint).
         callbacks: more ``Callback`` objects (``SelectBest``, your own), called after the built-in ones.
+        stop: a ``seeklib.runs.GracefulStop`` the caller has entered (``train_stacked``: one for all seeds); by
+            default ``train`` installs its own, and re-raises Ctrl-C as ``KeyboardInterrupt`` after its checkpoint.
 
     Returns:
         ``{"run_dir", "step", "episodes", "wall_time_s", "steps_per_s", "last_eval", "returns", "stopped",
         "signum"}``; ``returns`` holds the score of every episode finished in this call.
     """
+    import contextlib
+
     from seeklib.device import keep_freed_memory
     from seeklib.runs import GracefulStop, provenance
 
@@ -335,9 +340,10 @@ def train(
     bar = tqdm(total=total_steps, initial=step, desc=f"{agent.algo} train", disable=not progress, dynamic_ncols=True)
     for hook in hooks:
         hook.on_start(run)
-    stop = GracefulStop()
+    own_stop = stop is None
+    stop = GracefulStop() if own_stop else stop
     try:
-        with stop:
+        with stop if own_stop else contextlib.nullcontext():
             while run.step < total_steps:
                 actions = agent.act_batch(obs, explore=True)
                 next_obs, rewards, terminated, truncated, info = venv.step(actions)
@@ -403,7 +409,7 @@ def train(
             logger.close()
     if stop.requested:
         print(f"stopped by signal {stop.signum} at step {run.step:,}; checkpoint written, continue with --resume")
-        if stop.signum == signal.SIGINT:  # Ctrl-C, or a notebook's interrupt: stop the caller too
+        if own_stop and stop.signum == signal.SIGINT:  # Ctrl-C, or a notebook's interrupt: stop the caller too
             raise KeyboardInterrupt
     wall = time.time() - start
     evaluation = next((h for h in hooks if isinstance(h, Evaluation)), None)
@@ -421,6 +427,57 @@ def train(
     }
 
 
+def train_stacked(
+    agents: Sequence[Any],
+    make_env: Callable[..., gym.Env] | str,
+    total_steps: int,
+    run_dirs: Sequence[str | Path | None],
+    *,
+    progress: bool = True,
+    **kwargs,
+) -> list[dict[str, Any]]:
+    """Train ``K`` TD3/DDPG agents of different seeds in one process, their updates stacked into one
+    (``seeklib.agents.seed_stack.SeedStack``): each seed is an ordinary ``train`` call, in a thread of its own,
+    with its own environments, run directory (``run_dirs[k]``), checkpoints and ``--resume``; ``seed`` is each
+    agent's. ``kwargs`` go to every ``train`` call. SIGTERM / SIGINT stop every seed after its checkpoint.
+    Returns the ``train`` results in the agents' order (the progress bar shows the first seed).
+    """
+    import threading
+
+    from seeklib.agents.seed_stack import SeedStack
+    from seeklib.runs import GracefulStop
+
+    if len(run_dirs) != len(agents):
+        raise ValueError(f"train_stacked needs one run directory per agent: {len(agents)} agents, {len(run_dirs)} dirs")
+    stack = SeedStack(list(agents))
+    results: list[dict[str, Any] | None] = [None] * len(agents)
+    errors: list[BaseException] = []
+    stop = GracefulStop()
+
+    def one(k: int) -> None:
+        try:
+            results[k] = train(agents[k], make_env, total_steps, run_dirs[k], seed=agents[k].seed, stop=stop,
+                               progress=progress and k == 0, **kwargs)  # fmt: skip
+        except BaseException as err:  # the other seeds write their checkpoints and stop too
+            errors.append(err)
+            stop.requested = True
+        finally:
+            stack.leave(agents[k])
+
+    with stop:
+        threads = [threading.Thread(target=one, args=(k,), name=f"seed-{agents[k].seed}") for k in range(len(agents))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            while t.is_alive():  # joined with a timeout, so that the main thread keeps taking signals
+                t.join(timeout=0.5)
+    if errors:
+        raise errors[0]
+    if stop.requested and stop.signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    return results  # type: ignore[return-value]
+
+
 def _eval_postfix(hooks) -> dict[str, str]:
     for h in hooks:
         if isinstance(h, Evaluation) and h.last:
@@ -436,4 +493,5 @@ def _jsonable(cfg: Any) -> Any:
     return json.loads(json.dumps(d, default=str))
 
 
-__all__ = ["Callback", "Evaluation", "Run", "SelectBest", "crossed", "evaluate", "seed_everything", "train"]
+__all__ = ["Callback", "Evaluation", "Run", "SelectBest", "crossed", "evaluate", "seed_everything", "train",
+           "train_stacked"]  # fmt: skip

@@ -48,6 +48,7 @@ from seeklib.nets.flat import FlatParams, flat_optimizer_state
 from seeklib.targets import soft_update
 
 OPTIMIZERS = ("adam", "sgd", "sgd_momentum")
+NETS = ("actor", "critic", "actor_target", "critic_target")  # the networks a checkpoint holds
 NOISES = ("gaussian", "ou", "ou_seed", "none")
 TARGET_STATES = ("next", "seed")
 
@@ -252,7 +253,7 @@ class TD3Agent(CheckpointMixin, BatchActing):
     algo = "td3"
     #: bumped whenever a change alters what the agent computes for the same config and seed; it is part of the
     #: spec that names a lesson's cached runs (``seeklib.runs.spec_hash``), so such a change retrains them
-    version = 1
+    version = 2  # 2: the smoothing noise comes from the agent's own torch generator, not the global one
 
     def __init__(self, obs_space: gym.Space, action_space: gym.Space, config=None, device: str = "auto", seed: int = 0):
         if not isinstance(action_space, gym.spaces.Box) or len(action_space.shape) != 1:
@@ -301,6 +302,12 @@ class TD3Agent(CheckpointMixin, BatchActing):
 
         self.buffer = ReplayBuffer(cfg.buffer_size, _float32_box(obs_space), _float32_box(action_space), seed=seed)
         self.rng = np.random.default_rng(seed + 10_007)  # Gaussian exploration noise and the random start phase
+        # the target smoothing noise: a generator of the agent's own, so that agents trained side by side (or in a
+        # seeklib.agents.seed_stack.SeedStack) draw the same numbers as each alone, and loading one leaves the
+        # global torch generator alone
+        self.torch_gen = torch.Generator(device=self.device)
+        self.torch_gen.manual_seed(seed + 20_011)
+        self.stack = None  # the SeedStack this agent learns in, if any (it then does the updates)
         self.num_steps = 0
         self.num_updates = 0
         self.num_actor_updates = 0
@@ -383,21 +390,26 @@ class TD3Agent(CheckpointMixin, BatchActing):
         a_next = mu_next = self.actor_target(next_obs).float()
         if noise is not None or self.config.policy_noise > 0:
             if noise is None:
-                noise = torch.randn_like(mu_next) * self._policy_sigma
+                noise = self._smoothing_noise(mu_next.shape) * self._policy_sigma
             a_next = smoothed_target_action(mu_next, noise, self._noise_clip, self._low, self._high)  # a~
         q_next = self.critic_target(next_obs, a_next)  # (K, B): Q'_i(s', a~)
         return clipped_double_q_target(rewards, terminated, q_next, self.config.gamma, self.config.reward_scale)
 
     def critic_loss(self, obs, actions, y) -> tuple[torch.Tensor, torch.Tensor]:
         """``(loss, q)``: ``sum_i mean_B (y - Q_i(s, a))^2`` (a scalar; seed 003's eq. 4 with K = 1) and
-        ``Q_i(s, a)`` ``(K, B)`` on the replayed actions (eq. 2)."""
+        ``Q_i(s, a)`` ``(K, B)`` on the replayed actions (eq. 2). (In a ``SeedStack`` every tensor carries a
+        seed axis before ``B``, and the loss is one per seed.)"""
         q = self.critic(obs, actions)
-        return (q - y).square().mean(dim=1).sum(), q
+        return (q - y).square().mean(dim=-1).sum(dim=0), q
 
     def actor_loss(self, obs) -> torch.Tensor:
         """``-mean_B Q_1(s, mu(s))`` (seed 003's eq. 5): the critic's weights are constants here, so the
         gradient flows through ``Q_1`` into the actor only (the deterministic policy gradient)."""
-        return -self.critic.q1(obs, self.actor(obs).float(), detach_params=True).mean()
+        return -self.critic.q1(obs, self.actor(obs).float(), detach_params=True).mean(dim=-1)
+
+    def _smoothing_noise(self, shape: torch.Size) -> torch.Tensor:
+        """Standard normal draws of ``shape`` from the agent's own generator (scaled to sigma~ by ``target``)."""
+        return torch.randn(shape, generator=self.torch_gen, device=self.device)
 
     def _step(self, opt, flat: FlatParams, loss: torch.Tensor) -> None:
         flat.zero_grad()
@@ -407,7 +419,12 @@ class TD3Agent(CheckpointMixin, BatchActing):
         opt.step()
 
     def learn(self, batch) -> None:
-        """One iteration of Algorithm 1 on a ``Batch``: critic step; every ``policy_delay``-th, actor + targets."""
+        """One iteration of Algorithm 1 on a ``Batch``: critic step; every ``policy_delay``-th, actor + targets.
+
+        In a ``SeedStack`` the batch goes to the stack, which updates every seed at once when all have sent theirs.
+        """
+        if self.stack is not None:
+            return self.stack.submit(self, batch)
         cfg = self.config
         if cfg.lr_decay_epochs > 0:  # seed 003's step decay
             self.actor_opt.param_groups[0]["lr"], self.critic_opt.param_groups[0]["lr"] = self.current_lr()
@@ -470,15 +487,14 @@ class TD3Agent(CheckpointMixin, BatchActing):
     # ---- checkpoints: tensors and plain data only (torch.load(weights_only=True)); format: CheckpointMixin ----
     def state_dict(self) -> dict:
         """Nets, target nets, optimisers, counters and generator states (the buffer is saved by ``train``)."""
-        nets = ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt")
-        state = {name: getattr(self, name).state_dict() for name in nets}
+        state = {name: getattr(self, name).state_dict() for name in (*NETS, "actor_opt", "critic_opt")}
         state.update(
             num_steps=self.num_steps,
             num_updates=self.num_updates,
             num_actor_updates=self.num_actor_updates,
             rng=rng_state(self.rng),
             buffer_rng=rng_state(self.buffer.rng),
-            torch_rng=torch.get_rng_state(),
+            torch_gen=self.torch_gen.get_state(),
         )
         if self.noise is not None:
             state["noise"] = {"rng": rng_state(self.noise.rng), "x": torch.as_tensor(self.noise.x)}
@@ -492,7 +508,7 @@ class TD3Agent(CheckpointMixin, BatchActing):
                 "this checkpoint was written by the DDPG agent of seeklib before DDPG became a configuration of "
                 "TD3Agent (its networks are laid out differently); train it again with this seeklib"
             )
-        for name in ("actor", "critic", "actor_target", "critic_target"):
+        for name in NETS:
             getattr(self, name).load_state_dict(state[name])
         for name in ("actor_opt", "critic_opt"):
             getattr(self, name).load_state_dict(flat_optimizer_state(state[name]))
@@ -501,8 +517,8 @@ class TD3Agent(CheckpointMixin, BatchActing):
         self.num_actor_updates = int(state["num_actor_updates"])
         set_rng_state(self.rng, state["rng"])
         set_rng_state(self.buffer.rng, state["buffer_rng"])
-        if "torch_rng" in state:
-            torch.set_rng_state(state["torch_rng"])
+        if "torch_gen" in state:  # (checkpoints of version 1 drew from the global generator: nothing to restore)
+            self.torch_gen.set_state(state["torch_gen"])
         if self.noise is not None and "noise" in state:
             set_rng_state(self.noise.rng, state["noise"]["rng"])
             self.noise.x = state["noise"]["x"].numpy().astype(np.float64)

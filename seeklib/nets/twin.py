@@ -27,6 +27,18 @@ import torch
 from torch import nn
 
 
+def batched_q(weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    """``N`` MLP critics side by side (ReLU hidden layers, width-1 output): ``weights[l]`` ``(N, in_l, out_l)``,
+    ``biases[l]`` ``(N, 1, out_l)``, ``x`` ``(N, B, D)`` -> ``(N, B)``. ``N`` is ``n_critics`` here, and
+    ``seeds x n_critics`` in a ``seeklib.agents.seed_stack.SeedStack``."""
+    last = len(weights) - 1
+    for w, b in zip(weights[:last], biases[:last]):
+        x = torch.relu(torch.baddbmm(b, x, w))
+    # The output layer has width 1: as a batched GEMM (N = 1) it costs ~4x more here than the same
+    # products written as a multiply and a sum over the hidden units (measured, one AVX2 core).
+    return (x * weights[last].transpose(1, 2)).sum(-1) + biases[last][:, :, 0]
+
+
 class TwinCritic(nn.Module):
     """``K`` independent MLP critics ``q_k(s, a)`` evaluated together, ``(B, D) -> (K, B)``.
 
@@ -62,13 +74,7 @@ class TwinCritic(nn.Module):
         x = torch.cat([obs, action], dim=-1)
         if x.dim() == 2:
             x = x.unsqueeze(0).expand(self.n_critics, -1, -1)
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            if i < last:
-                x = torch.relu(torch.baddbmm(b, x, w))
-        # The output layer has width 1: as a batched GEMM (N = 1) it costs ~4x more here than the same
-        # products written as a multiply and a sum over the hidden units (measured, one AVX2 core).
-        return (x * self.weights[last].transpose(1, 2)).sum(-1) + self.biases[last][:, :, 0]
+        return batched_q(list(self.weights), list(self.biases), x)
 
     def q1(self, obs: torch.Tensor, action: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
         """The first critic only, ``(B,)`` -- the actor's objective ``Q_theta1(s, mu(s))``.
