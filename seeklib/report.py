@@ -322,14 +322,16 @@ SEED_RESULTS: dict[str, dict[str, str]] = {
     "source_seeking_baseline": {"value": "no baseline reported", "budget": "—"},
 }
 
-# The targets the issues set (rows of the comparison table say whether each is met).
+# The targets the issues set, the latest of each (rows of the comparison table say whether each is met): Atari at
+# <= 1M agent steps (issue 14: Pong 18, Breakout 50), MuJoCo at the seed's 1M steps (issue 17: Hopper 3,400,
+# Humanoid 5,000; the earlier 300k-step targets were 2,500 and 1,500).
 TARGETS: dict[tuple[str, str], tuple[str, float]] = {
     ("04_reward_shaping", "success_rate_state"): (">=", 0.9),
     ("04_vision_and_safety", "success_rate_image"): (">=", 0.8),
     ("05_d3qn_atari", "pong_eval_return"): (">=", 18.0),
-    ("05_d3qn_atari", "breakout_eval_return"): (">=", 30.0),
-    ("06_td3_mujoco", "hopper_eval_return"): (">=", 2500.0),
-    ("06_td3_mujoco", "humanoid_eval_return"): (">=", 1500.0),
+    ("05_d3qn_atari", "breakout_eval_return"): (">=", 50.0),
+    ("06_td3_mujoco", "hopper_eval_return"): (">=", 3400.0),
+    ("06_td3_mujoco", "humanoid_eval_return"): (">=", 5000.0),
 }
 
 
