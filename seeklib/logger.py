@@ -79,14 +79,16 @@ class RunLogger:
             existing ``config.json`` must then equal ``config`` but for ``seeklib.runs.RESUMABLE_KEYS``, else
             ``ConfigMismatchError`` names the keys that differ.
         tensorboard: also write TensorBoard scalars (needs ``pip install seeklib[tensorboard]``).
+        defaults: the configs' defaults (``config_differences``): a field the run predates resumes at its default.
     """
 
-    def __init__(self, run_dir: str | Path, config: dict[str, Any], resume: bool = False, tensorboard: bool = False):
+    def __init__(self, run_dir: str | Path, config: dict[str, Any], resume: bool = False, tensorboard: bool = False,
+                 defaults: dict[str, Any] | None = None):  # fmt: skip
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         old_config = self.run_dir / "config.json"
         if resume and old_config.exists():
-            diff = config_differences(json.loads(old_config.read_text()), config)
+            diff = config_differences(json.loads(old_config.read_text()), config, defaults=defaults)
             if diff:
                 raise ConfigMismatchError(
                     f"refusing to resume {self.run_dir}: its config.json differs from the one asked for in "

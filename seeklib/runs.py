@@ -126,12 +126,23 @@ def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def config_differences(old: dict, new: dict, ignore: frozenset[str] = RESUMABLE_KEYS) -> list[str]:
-    """``["agent.lr: 0.0001 in the run, 0.0003 asked", ...]`` for every key (dotted) where two configs differ."""
+def config_differences(
+    old: dict, new: dict, ignore: frozenset[str] = RESUMABLE_KEYS, defaults: dict | None = None
+) -> list[str]:
+    """``["agent.lr: 0.0001 in the run, 0.0003 asked", ...]`` for every key (dotted) where two configs differ.
+
+    ``defaults`` (same nesting, e.g. ``{"agent": asdict(TD3Config())}``): a key the run's config lacks is no
+    difference when the value asked is its default -- the run was written before that field existed, and a new
+    field's default is the behaviour from before it (CONTRIBUTING.md; a change of behaviour bumps the agent's
+    ``version`` instead).
+    """
     a, b = _flatten(json.loads(json.dumps(old, default=str))), _flatten(json.loads(json.dumps(new, default=str)))
+    d = _flatten(json.loads(json.dumps(defaults or {}, default=str)))
     out = []
     for key in sorted(set(a) | set(b)):
         if key in ignore or key.split(".")[0] in ignore:
+            continue
+        if key not in a and key in d and b.get(key) == d[key]:
             continue
         if a.get(key, "<missing>") != b.get(key, "<missing>"):
             out.append(f"{key}: {a.get(key, '<missing>')!r} in the run, {b.get(key, '<missing>')!r} asked")

@@ -286,7 +286,8 @@ def train(
     step, episodes, wall_before, resumes, first_reset_seed = 0, 0, 0.0, 0, seed
     if run_dir is not None:
         ckpt = run_dir / "checkpoint.pt"
-        logger = RunLogger(run_dir, config, resume=resume and ckpt.exists(), tensorboard=tensorboard)
+        logger = RunLogger(run_dir, config, resume=resume and ckpt.exists(), tensorboard=tensorboard,
+                           defaults={"agent": _default_config(agent)})  # fmt: skip
         if resume and ckpt.exists():
             payload = load_checkpoint(ckpt)
             agent.load_state_dict(payload["state"])
@@ -483,6 +484,14 @@ def _eval_postfix(hooks) -> dict[str, str]:
         if isinstance(h, Evaluation) and h.last:
             return {"eval": f"{h.last['eval_return_mean']:.3g}"}
     return {}
+
+
+def _default_config(agent) -> dict:
+    """The defaults of the agent's config class, as JSON (``{}`` where it cannot be built without arguments)."""
+    try:
+        return _jsonable(type(agent.config)())
+    except TypeError:
+        return {}
 
 
 def _jsonable(cfg: Any) -> Any:

@@ -57,6 +57,35 @@ def test_resume_refuses_a_changed_config_and_names_the_keys(tmp_path):
     assert config_differences({"a": {"b": 1}}, {"a": {"b": 1, "c": 2}}) == ["a.c: '<missing>' in the run, 2 asked"]
 
 
+def test_a_run_older_than_a_config_field_resumes_when_the_field_is_at_its_default(tmp_path):
+    """A field added to a config after a run was written (``TD3Config.precision``) is no difference at its default
+    (the behaviour from before the field existed), and is one when something else is asked."""
+    defaults = {"agent": {"lr": 1e-3, "precision": "fp32"}}
+    old, asked = {"agent": {"lr": 1e-3}}, {"agent": {"lr": 1e-3, "precision": "fp32"}}
+    assert config_differences(old, asked, defaults=defaults) == []
+    assert config_differences(old, {"agent": {"lr": 1e-3, "precision": "bf16"}}, defaults=defaults) == [
+        "agent.precision: '<missing>' in the run, 'bf16' asked"
+    ]
+    assert config_differences({"agent": {"lr": 1e-3, "precision": "fp32"}}, {"agent": {"lr": 1e-3}}, defaults=defaults)
+    # through train(): a finished run whose config.json predates a field resumes (here: finishes at once)
+    import json
+
+    import gymnasium as gym
+
+    from seeklib.agents.dqn import DQNAgent, DQNConfig
+    from seeklib.train import train
+
+    env = gym.make("CartPole-v1")
+    make = lambda: DQNAgent(env.observation_space, env.action_space, DQNConfig(learning_starts=50), "cpu")  # noqa: E731
+    train(make(), "CartPole-v1", 100, tmp_path, eval_every=100, eval_episodes=1, progress=False)
+    config = json.loads((tmp_path / "config.json").read_text())
+    missing = sorted(config["agent"])[0]
+    del config["agent"][missing]
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    assert train(make(), "CartPole-v1", 100, tmp_path, eval_every=100, eval_episodes=1, progress=False,
+                 resume=True)["step"] == 100  # fmt: skip
+
+
 def test_cli_resume_of_a_changed_config_exits_2_naming_the_key(tmp_path, capsys):
     from seeklib.run import main
 
