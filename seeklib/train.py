@@ -450,6 +450,12 @@ def train_stacked(
 
     if len(run_dirs) != len(agents):
         raise ValueError(f"train_stacked needs one run directory per agent: {len(agents)} agents, {len(run_dirs)} dirs")
+    shared = sorted({"callbacks", "evaluate_fn", "vector_env", "seed"} & set(kwargs))
+    if shared:  # one object for all seeds' threads would mix their state (an eval env, a best-so-far)
+        raise ValueError(
+            f"train_stacked cannot share {', '.join(shared)} between seeds; valid keyword arguments: those of "
+            "train() but callbacks, evaluate_fn, vector_env and seed (each agent's own)"
+        )
     stack = SeedStack(list(agents))
     results: list[dict[str, Any] | None] = [None] * len(agents)
     errors: list[BaseException] = []

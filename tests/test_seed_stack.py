@@ -172,3 +172,39 @@ def test_a_stacked_run_killed_with_sigkill_resumes_every_seed(tmp_path):
         state = load_checkpoint(d / "checkpoint.pt")["state"]
         assert (state["num_steps"], state["num_updates"]) == (total, total - starts + 1), d.name
         assert '"resumes": 1' in (d / "provenance.json").read_text(), d.name
+
+
+class _FailsAt(gym.Wrapper):
+    def __init__(self, env, at: int):
+        super().__init__(env)
+        self.at, self.steps = at, 0
+
+    def step(self, action):
+        self.steps += 1
+        if self.steps == self.at:
+            raise RuntimeError("this environment broke")
+        return self.env.step(action)
+
+
+def test_a_seed_that_fails_stops_the_others_and_its_error_comes_back(tmp_path):
+    """Seed 1's environment raises in the learning phase: train_stacked raises that error, after the other seeds
+    have written their checkpoints and stopped (no seed waits for it forever)."""
+    from seeklib.train import train_stacked
+
+    made = []
+
+    def make_env(train: bool):
+        made.append(train)
+        env = gym.make("Pendulum-v1")
+        return _FailsAt(env, 150) if train and made.count(True) == 2 else env
+
+    cfg = TD3Config(**{**vars(CFG), "learning_starts": 50})
+    agents = [TD3Agent(ENV.observation_space, ENV.action_space, cfg, "cpu", seed=s) for s in range(3)]
+    with pytest.raises(RuntimeError, match="this environment broke"):
+        train_stacked(agents, make_env, 2_000, [tmp_path / f"s{k}" for k in range(3)], eval_every=0, progress=False)
+    # the broken seed (whichever thread made the second training env) wrote none; the other two stopped early
+    ckpts = [tmp_path / f"s{k}" / "checkpoint.pt" for k in range(3)]
+    steps = [load_checkpoint(c)["train"]["step"] for c in ckpts if c.exists()]
+    assert len(steps) == 2 and max(steps) < 2_000
+    with pytest.raises(ValueError, match="cannot share callbacks"):
+        train_stacked([_agent(7, 0)], "Pendulum-v1", 10, [None], callbacks=[])
