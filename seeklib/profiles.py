@@ -364,18 +364,22 @@ BUDGETS["05_d3qn_atari"] = {
 # CPU-second on an AVX2 EPYC), so the report's six 1M-step runs take ~20 core-hours.
 # fmt: off
 _TD3_TINY = {"hidden": [32, 32], "batch_size": 32}
+# 06: "bf16_*": the bf16-autocast validation on Hopper (bf16_steps per seed, against the fp32 main runs at the same
+# step); "bf16_anywhere": also where bf16 is only emulated (smoke, to run the code), else only where it is native.
 BUDGETS["06_td3_mujoco"] = {
     "smoke": {
         "bias_steps": 400, "bias_chunk": 200, "bias_learning_starts": 150, "bias_episodes": 1,
         "bias_agent": _TD3_TINY, "envs": ["Hopper-v5", "Humanoid-v5"], "seeds": [0],
         "total_steps": {"Hopper-v5": 300, "Humanoid-v5": 200}, "learning_starts": 100, "curve_agent": _TD3_TINY,
         "eval_every": 100, "eval_episodes": 1, "gif_frames": 6, "gif_size": 64, "bias_seeds": [0], "workers": 1,
+        "bf16_steps": 300, "bf16_seeds": [0], "bf16_anywhere": True,
     },
     "tutorial": {
         "bias_steps": 6_000, "bias_chunk": 1_000, "bias_learning_starts": 1_000, "bias_episodes": 2,
         "bias_agent": {}, "envs": ["Hopper-v5", "Humanoid-v5"], "seeds": [0],
         "total_steps": {"Hopper-v5": 12_000, "Humanoid-v5": 4_000}, "learning_starts": 2_000, "curve_agent": {},
         "eval_every": 2_000, "eval_episodes": 3, "gif_frames": 100, "gif_size": 160, "bias_seeds": [0], "workers": 2,
+        "bf16_steps": 12_000, "bf16_seeds": [0], "bf16_anywhere": False,
     },
     "report": {
         "bias_steps": 50_000, "bias_chunk": 5_000, "bias_learning_starts": 10_000, "bias_episodes": 5,
@@ -383,6 +387,7 @@ BUDGETS["06_td3_mujoco"] = {
         "total_steps": {"Hopper-v5": 1_000_000, "Humanoid-v5": 1_000_000}, "learning_starts": 25_000,
         "curve_agent": {}, "eval_every": 5_000, "eval_episodes": 10, "gif_frames": 200, "gif_size": 240,
         "bias_seeds": [0, 1, 2], "workers": 2,
+        "bf16_steps": 300_000, "bf16_seeds": [0, 1, 2], "bf16_anywhere": False,
     },
     "paper": {
         "bias_steps": 200_000, "bias_chunk": 10_000, "bias_learning_starts": 25_000, "bias_episodes": 10,
@@ -390,6 +395,7 @@ BUDGETS["06_td3_mujoco"] = {
         "total_steps": {"Hopper-v5": 1_000_000, "Humanoid-v5": 1_000_000}, "learning_starts": 25_000,
         "curve_agent": {}, "eval_every": 5_000, "eval_episodes": 10, "gif_frames": 300, "gif_size": 240,
         "bias_seeds": [0, 1, 2, 3, 4], "workers": 2,
+        "bf16_steps": 300_000, "bf16_seeds": [0, 1, 2, 3, 4], "bf16_anywhere": False,
     },
 }
 # fmt: on

@@ -251,6 +251,9 @@ READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
         "humanoid_eval_return": ("Humanoid: evaluation return, mean over seeds", "return"),
         "ddpg_final_bias": ("DDPG: final bias of Q against Monte-Carlo returns on Hopper", "num"),
         "td3_final_bias": ("TD3: the same", "num"),
+        "bf16_native": ("native bf16 on the machine that ran the lesson", "yes_no"),
+        "bf16_final_eval_return": ("Hopper, TD3 in bf16 autocast: final evaluation return, mean over seeds", "return"),
+        "bf16_within_fp32_spread": ("bf16's final return within the fp32 seeds' spread", "yes_no"),
     },
 }
 

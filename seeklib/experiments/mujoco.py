@@ -38,6 +38,25 @@ def main_specs(budget: dict) -> list[RunSpec]:
     ]
 
 
+def bf16_specs(budget: dict, env_id: str = "Hopper-v5") -> list[RunSpec]:
+    """The bf16 validation: TD3 on ``env_id`` with ``precision="bf16"`` for ``budget["bf16_steps"]`` per seed of
+    ``budget["bf16_seeds"]``, otherwise the main runs' settings, so the main (fp32) runs' first ``bf16_steps`` are
+    its reference (no schedule of TD3 depends on the total budget)."""
+    return [
+        RunSpec(
+            name=f"{env_id}__td3_bf16",
+            algo="td3",
+            env_id=env_id,
+            seed=seed,
+            total_steps=budget["bf16_steps"],
+            overrides={"learning_starts": budget["learning_starts"], **budget["curve_agent"], "precision": "bf16"},
+            eval_every=budget["eval_every"],
+            eval_episodes=budget["eval_episodes"],
+        )
+        for seed in budget["bf16_seeds"]
+    ]
+
+
 def bias_curve(
     overrides: dict[str, Any],
     seed: int,
