@@ -138,13 +138,13 @@ def test_truncated_transitions_bootstrap_in_learn():
     """``learn`` passes ``terminated`` (never ``truncated``) to the target."""
     agent = _hand_agent()
     seen = {}
-    original = agent.target
+    original = agent._group.target  # the update's target, (seeds, B): one seed here
 
     def spy(next_obs, rewards, terminated, noise=None):
-        seen["terminated"] = terminated.clone()
+        seen["terminated"] = terminated[0].clone()
         return original(next_obs, rewards, terminated, noise)
 
-    agent.target = spy
+    agent._group.target = spy
     one = np.ones(2, np.float32)
     batch = Batch(
         obs=np.zeros((2, 1), np.float32),
@@ -364,7 +364,7 @@ def test_flat_parameters_receive_the_gradients_and_match_a_plain_adam_step():
     obs, actions = torch.randn(4, 3), torch.rand(4, 2) * 2 - 1
     y = torch.randn(4)
     loss, _ = agent.critic_loss(obs, actions, y)
-    agent._step(agent.critic_opt, agent._critic_flat, loss)
+    agent._group._step("critic", loss, moving=[0])
     assert agent._critic_flat.grad.abs().sum() > 0
     flat_ptr = agent._critic_flat.grad.untyped_storage().data_ptr()
     assert all(p.grad.untyped_storage().data_ptr() == flat_ptr for p in agent.critic.parameters())
@@ -407,7 +407,7 @@ def test_precision_auto_stays_fp32_without_native_bf16_and_bf16_keeps_outputs_in
 
     agents = {p: _filled_agent(precision=p) for p in ("fp32", "bf16")}
     batch = agents["fp32"].buffer.sample(8)
-    obs, actions, rewards, next_obs, terminated = agents["bf16"]._tensors(batch)
+    obs, actions, rewards, next_obs, terminated = (t[0] for t in agents["bf16"]._group._tensors([batch]))
     with dev.autocast_context(agents["bf16"].device, True):
         y = agents["bf16"].target(next_obs, rewards, terminated)
         loss, q = agents["bf16"].critic_loss(obs, actions, y)

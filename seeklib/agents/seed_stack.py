@@ -2,13 +2,14 @@
 
 Each seed stays an ordinary ``TD3Agent`` -- its own networks, optimisers, replay buffer, exploration noise,
 generators and counters, acting in its own environment, checkpointed in its own run directory and loadable alone
-with ``seeklib.load_agent``. What the stack changes is how the update computes: the flat parameter tensors of the
-``K`` seeds' actors (critics, targets) are stacked into one ``(K, P)`` tensor per update, and every layer of
-Algorithm 1 becomes one ``baddbmm`` over the seeds (the critics: over seeds x critics) instead of ``K`` small
-matrix products. Each row's arithmetic is its seed's alone: the losses are summed over seeds, so the gradient
-that flows back into seed ``k``'s parameters is its own loss's, and then each seed's own optimiser steps, clips
-and decays as it would alone; each seed draws its own minibatch and its own smoothing noise. A test checks that a
-seed gives the same first updates alone and inside a stack, and that its neighbours cannot reach it.
+with ``seeklib.load_agent``. What the stack changes is how the update computes: it is the one update of TD3,
+``seeklib.agents.td3.SeedGroup.learn``, run for ``K`` seeds at once -- their parameters stacked layer by layer
+(``seeklib.nets.stacked``), so every layer of Algorithm 1 is one ``baddbmm`` over the seeds (the critics: over
+seeds x critics) instead of ``K`` small matrix products. Each seed's arithmetic is its own: the losses are summed
+over seeds, so the gradient that flows back into seed ``k``'s parameters is its own loss's, and then each seed's
+own optimiser steps, clips and decays as it would alone; each seed draws its own minibatch and its own smoothing
+noise. A test checks that a seed gives the same first updates alone and inside a stack, and that its neighbours
+cannot reach it.
 
 Why: on a CPU with native bf16 (AMX) or a GPU, one seed's 256-wide matrices are too small to keep the hardware
 busy; stacked they are ``K`` times larger (``benchmarks/bench_td3.py`` measures it; on an AVX2 CPU fp32 stacking
@@ -29,62 +30,7 @@ from __future__ import annotations
 
 import threading
 
-import numpy as np
-import torch
-from torch import nn
-
-from seeklib.agents.td3 import TD3Agent
-from seeklib.device import autocast_context
-from seeklib.nets.twin import batched_q
-from seeklib.targets import soft_update
-
-
-class _StackedNet:
-    """One network of every seed: its parameters stacked layer by layer, ``(K, *shape)``, at each call. Gradients
-    flow back through the stack into each seed's own parameters (and so into its flat gradient and optimiser)."""
-
-    def __init__(self, modules: list[nn.Module]):
-        self.layers = list(zip(*(list(m.parameters()) for m in modules)))  # per layer: that layer of every seed
-
-    def stacked(self, detach: bool = False) -> list[torch.Tensor]:
-        return [torch.stack([p.detach() for p in ps] if detach else ps) for ps in self.layers]
-
-
-class StackedActor(_StackedNet):
-    """``mu_k(s)`` of every seed: ``(K, B, obs_dim) -> (K, B, act_dim)`` (a ``seeklib.nets.mlp.Actor`` per row)."""
-
-    def __init__(self, modules: list[nn.Module]):
-        super().__init__(modules)
-        self.scale, self.bias = modules[0].action_scale, modules[0].action_bias  # the same action box for all
-
-    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
-        params = self.stacked()
-        x, last = obs, len(params) // 2 - 1
-        for i, (w, b) in enumerate(zip(params[0::2], params[1::2])):  # nn.Linear: weight (out, in), bias (out,)
-            x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
-            x = torch.tanh(x) if i == last else torch.relu(x)
-        return x * self.scale + self.bias
-
-
-class StackedCritic(_StackedNet):
-    """``Q_{k,i}(s, a)`` of every seed ``k`` and critic ``i``: ``(K, B, ·) -> (n_critics, K, B)`` (a ``TwinCritic``
-    per row; the critic axis first, as ``clipped_double_q_target`` takes its minimum over axis 0)."""
-
-    def __call__(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        params = self.stacked()
-        n = len(params) // 2
-        weights, biases = params[:n], params[n:]  # (K, n_critics, in, out), (K, n_critics, 1, out)
-        k, nc = weights[0].shape[:2]
-        x = torch.cat([obs, action], dim=-1)
-        x = x.unsqueeze(1).expand(k, nc, *x.shape[1:]).reshape(k * nc, *x.shape[1:])
-        q = batched_q([w.flatten(0, 1) for w in weights], [b.flatten(0, 1) for b in biases], x)  # (K n_critics, B)
-        return q.view(k, nc, -1).transpose(0, 1)
-
-    def q1(self, obs: torch.Tensor, action: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
-        """The first critic of every seed, ``(K, B)``; ``detach_params``: its weights as constants (actor step)."""
-        params = [p[:, 0] for p in self.stacked(detach=detach_params)]
-        n = len(params) // 2
-        return batched_q(params[:n], params[n:], torch.cat([obs, action], dim=-1))
+from seeklib.agents.td3 import SeedGroup, TD3Agent
 
 
 class SeedStack:
@@ -96,16 +42,7 @@ class SeedStack:
 
     def __init__(self, agents: list[TD3Agent]):
         self.check(agents)
-        first = agents[0]
-        self.agents, self.config, self.device, self.bf16 = list(agents), first.config, first.device, first.bf16
-        self._low, self._high = first._low, first._high
-        self._policy_sigma, self._noise_clip = first._policy_sigma, first._noise_clip
-        self.actor, self.actor_target = (
-            StackedActor([getattr(a, n) for a in agents]) for n in ("actor", "actor_target")
-        )
-        self.critic, self.critic_target = (
-            StackedCritic([getattr(a, n) for a in agents]) for n in ("critic", "critic_target")
-        )
+        self.agents, self.group = list(agents), SeedGroup(list(agents))
         for a in agents:
             a.stack = self
         self._cond = threading.Condition()
@@ -136,60 +73,9 @@ class SeedStack:
     def __len__(self) -> int:
         return len(self.agents)
 
-    # ---- the equations of TD3Agent, on tensors with a seed axis ----
-    target = TD3Agent.target
-    critic_loss = TD3Agent.critic_loss
-    actor_loss = TD3Agent.actor_loss
-
-    def _smoothing_noise(self, shape: torch.Size) -> torch.Tensor:
-        """Each seed's draw from its own generator, ``(K, B, act_dim)``: the numbers it would draw alone."""
-        return torch.stack([a._smoothing_noise(shape[1:]) for a in self.agents])
-
-    def _tensors(self, batches: list) -> tuple[torch.Tensor, ...]:
-        fields = ("obs", "actions", "rewards", "next_obs", "terminated")
-        return tuple(torch.as_tensor(np.stack([getattr(b, f) for b in batches]), device=self.device) for f in fields)
-
-    def _step(self, net: str, loss: torch.Tensor, moving: list[int]) -> None:
-        """Backpropagate the seeds' summed losses ``(K,)`` (seed k's parameters get seed k's gradient), then step the
-        optimiser of each seed in ``moving`` -- its own, with its own clipping and learning rate."""
-        flats = [getattr(a, f"_{net}_flat") for a in self.agents]
-        for flat in flats:
-            flat.zero_grad()
-        loss.sum().backward()
-        for k in moving:
-            if self.config.max_grad_norm > 0:
-                nn.utils.clip_grad_norm_([flats[k].param], self.config.max_grad_norm)
-            getattr(self.agents[k], f"{net}_opt").step()
-
     def learn(self, batches: list, moving: list[int]) -> None:
-        """One iteration of Algorithm 1 for every seed: ``batches[k]`` is seed ``k``'s minibatch; only the seeds in
-        ``moving`` step (the others' batches are placeholders)."""
-        cfg, agents = self.config, self.agents
-        if cfg.lr_decay_epochs > 0:  # seed 003's step decay, each seed by its own update count
-            for k in moving:
-                a = agents[k]
-                a.actor_opt.param_groups[0]["lr"], a.critic_opt.param_groups[0]["lr"] = a.current_lr()
-        obs, actions, rewards, next_obs, terminated = self._tensors(batches)  # (K, B, ...)
-        with autocast_context(self.device, self.bf16):  # hidden layers only: outputs, y and losses are fp32
-            y = self.target(next_obs if cfg.target_state == "next" else obs, rewards, terminated)  # (K, B)
-            loss_q, q = self.critic_loss(obs, actions, y)  # (K,), (n_critics, K, B)
-        self._step("critic", loss_q, moving)
-        for k in moving:
-            agents[k].num_updates += 1
-            agents[k]._accumulate("critic", {"loss/critic": loss_q[k].detach(), "q/mean": q[:, k].detach().mean(),
-                                             "y/mean": y[k].mean()})  # fmt: skip
-        # the delayed actor and target step, per seed: after a resume the seeds' update counts may differ
-        stepping = [k for k in moving if agents[k].num_updates % cfg.policy_delay == 0]
-        if stepping:
-            with autocast_context(self.device, self.bf16):
-                loss_pi = self.actor_loss(obs)  # (K,)
-            self._step("actor", loss_pi, stepping)
-            for k in stepping:  # theta' <- tau theta + (1 - tau) theta', each seed's own flat tensors
-                a = agents[k]
-                soft_update(a._critic_target_flat.module, a._critic_flat.module, cfg.tau)
-                soft_update(a._actor_target_flat.module, a._actor_flat.module, cfg.tau)
-                a.num_actor_updates += 1
-                a._accumulate("actor", {"loss/actor": loss_pi[k].detach()})
+        """One stacked update now (``SeedGroup.learn``), outside the threads' meeting (benchmarks, tests)."""
+        self.group.learn(batches, moving)
 
     # ---- meeting points of the seeds' threads ----
     def submit(self, agent: TD3Agent, batch) -> None:

@@ -28,8 +28,12 @@ away); each net's parameters are one flat tensor (``seeklib.nets.flat``) for the
 update; fused Adam (``fused_adam``); losses are summed on the tensor side and read with ``.item()`` only every
 ``log_interval`` updates. ``benchmarks/bench_td3.py`` measures it against a plain CleanRL-style loop.
 
-Shapes: ``obs (B, obs_dim)``, ``actions (B, act_dim)``, ``rewards / terminated (B,)``, critic output
-``(n_critics, B)``. Actions are in the environment's units (Hopper: [-1, 1]^3; Humanoid: [-0.4, 0.4]^17).
+The update is ``SeedGroup.learn``, written once for ``K`` seeds that learn together: an agent alone is ``K = 1``
+(its own networks, the same arithmetic as a loop written for one), a ``seeklib.agents.seed_stack.SeedStack`` is
+``K > 1`` (their parameters stacked layer by layer). Shapes there: ``obs (K, B, obs_dim)``, ``actions (K, B,
+act_dim)``, ``rewards / terminated (K, B)``, critic output ``(n_critics, K, B)``, losses ``(K,)``; the agent's
+``target`` / ``critic_loss`` / ``actor_loss`` take one batch (no ``K``). Actions are in the environment's units
+(Hopper: [-1, 1]^3; Humanoid: [-0.4, 0.4]^17).
 """
 
 from __future__ import annotations
@@ -313,6 +317,7 @@ class TD3Agent(CheckpointMixin, BatchActing):
         self.num_actor_updates = 0
         self._sums: dict[str, torch.Tensor] = {}
         self._sum_counts = {"critic": 0, "actor": 0}
+        self._group = SeedGroup([self])  # the update (learn) of this agent alone
 
     @classmethod
     def default_config(cls) -> TD3Config:
@@ -366,84 +371,38 @@ class TD3Agent(CheckpointMixin, BatchActing):
         if self.noise is not None:
             self.noise.reset()
 
-    # ---- learning ----
-    def _tensors(self, batch) -> tuple:
-        def t(x):
-            if isinstance(x, dict):
-                return {k: torch.as_tensor(v, device=self.device) for k, v in x.items()}
-            return torch.as_tensor(x, device=self.device)
-
-        return t(batch.obs), t(batch.actions), t(batch.rewards), t(batch.next_obs), t(batch.terminated)
-
+    # ---- learning: the update itself is SeedGroup.learn, for this agent alone or a SeedStack's seeds ----
     def current_lr(self) -> tuple[float, float]:
         """Actor and critic learning rates after the step decay (x ``lr_decay`` every ``lr_decay_epochs``)."""
         cfg = self.config
         k = (self.num_updates // cfg.epoch_updates) // cfg.lr_decay_epochs if cfg.lr_decay_epochs > 0 else 0
         return cfg.actor_lr * cfg.lr_decay**k, cfg.critic_lr * cfg.lr_decay**k
 
-    @torch.no_grad()
     def target(self, next_obs, rewards: torch.Tensor, terminated: torch.Tensor, noise: torch.Tensor | None = None):
-        """The critics' regression target y ``(B,)`` (Algorithm 1, lines 9-10; seed 003's eq. 3 with ``K = 1``).
-
-        ``noise`` ``(B, act_dim)`` in action units replaces the draw from ``N(0, sigma~^2)`` (tests).
-        """
-        a_next = mu_next = self.actor_target(next_obs).float()
-        if noise is not None or self.config.policy_noise > 0:
-            if noise is None:
-                noise = self._smoothing_noise(mu_next.shape) * self._policy_sigma
-            a_next = smoothed_target_action(mu_next, noise, self._noise_clip, self._low, self._high)  # a~
-        q_next = self.critic_target(next_obs, a_next)  # (K, B): Q'_i(s', a~)
-        return clipped_double_q_target(rewards, terminated, q_next, self.config.gamma, self.config.reward_scale)
+        """The critics' regression target y ``(B,)`` for one batch (``SeedGroup.target``); ``noise`` ``(B,
+        act_dim)`` in action units replaces the smoothing draw (tests)."""
+        noise = None if noise is None else noise[None]
+        return self._group.target(_with_seed_axis(next_obs), rewards[None], terminated[None], noise)[0]
 
     def critic_loss(self, obs, actions, y) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(loss, q)``: ``sum_i mean_B (y - Q_i(s, a))^2`` (a scalar; seed 003's eq. 4 with K = 1) and
-        ``Q_i(s, a)`` ``(K, B)`` on the replayed actions (eq. 2). (In a ``SeedStack`` every tensor carries a
-        seed axis before ``B``, and the loss is one per seed.)"""
-        q = self.critic(obs, actions)
-        return (q - y).square().mean(dim=-1).sum(dim=0), q
+        """``(loss, q)`` for one batch: a scalar and ``Q_i(s, a)`` ``(n_critics, B)`` (``SeedGroup.critic_loss``)."""
+        loss, q = self._group.critic_loss(_with_seed_axis(obs), actions[None], y[None])
+        return loss[0], q[:, 0]
 
     def actor_loss(self, obs) -> torch.Tensor:
-        """``-mean_B Q_1(s, mu(s))`` (seed 003's eq. 5): the critic's weights are constants here, so the
-        gradient flows through ``Q_1`` into the actor only (the deterministic policy gradient)."""
-        return -self.critic.q1(obs, self.actor(obs).float(), detach_params=True).mean(dim=-1)
+        """``-mean_B Q_1(s, mu(s))`` for one batch, a scalar (``SeedGroup.actor_loss``)."""
+        return self._group.actor_loss(_with_seed_axis(obs))[0]
 
     def _smoothing_noise(self, shape: torch.Size) -> torch.Tensor:
         """Standard normal draws of ``shape`` from the agent's own generator (scaled to sigma~ by ``target``)."""
         return torch.randn(shape, generator=self.torch_gen, device=self.device)
 
-    def _step(self, opt, flat: FlatParams, loss: torch.Tensor) -> None:
-        flat.zero_grad()
-        loss.backward()
-        if self.config.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_([flat.param], self.config.max_grad_norm)
-        opt.step()
-
     def learn(self, batch) -> None:
-        """One iteration of Algorithm 1 on a ``Batch``: critic step; every ``policy_delay``-th, actor + targets.
-
-        In a ``SeedStack`` the batch goes to the stack, which updates every seed at once when all have sent theirs.
-        """
+        """One iteration of Algorithm 1 on a ``Batch`` (``SeedGroup.learn``). In a ``SeedStack`` the batch goes to
+        the stack, which updates every seed at once when all have sent theirs."""
         if self.stack is not None:
             return self.stack.submit(self, batch)
-        cfg = self.config
-        if cfg.lr_decay_epochs > 0:  # seed 003's step decay
-            self.actor_opt.param_groups[0]["lr"], self.critic_opt.param_groups[0]["lr"] = self.current_lr()
-        obs, actions, rewards, next_obs, terminated = self._tensors(batch)
-        with autocast_context(self.device, self.bf16):  # hidden layers only: outputs, y and losses are fp32
-            y = self.target(next_obs if cfg.target_state == "next" else obs, rewards, terminated)  # (B,)
-            loss_q, q = self.critic_loss(obs, actions, y)
-        self._step(self.critic_opt, self._critic_flat, loss_q)
-        self.num_updates += 1
-        self._accumulate("critic", {"loss/critic": loss_q.detach(), "q/mean": q.detach().mean(), "y/mean": y.mean()})
-        if self.num_updates % cfg.policy_delay == 0:
-            with autocast_context(self.device, self.bf16):
-                loss_pi = self.actor_loss(obs)
-            self._step(self.actor_opt, self._actor_flat, loss_pi)
-            # theta' <- tau theta + (1 - tau) theta' (seeklib.targets.soft_update), on the flat tensors
-            soft_update(self._critic_target_flat.module, self._critic_flat.module, cfg.tau)
-            soft_update(self._actor_target_flat.module, self._actor_flat.module, cfg.tau)
-            self.num_actor_updates += 1
-            self._accumulate("actor", {"loss/actor": loss_pi.detach()})
+        self._group.learn([batch], [0])
 
     def _accumulate(self, group: str, values: dict[str, torch.Tensor]) -> None:
         for k, v in values.items():
@@ -530,6 +489,111 @@ class TD3Agent(CheckpointMixin, BatchActing):
         if "exploration_noise" in fields:
             fields["noise_sigma"] = fields.pop("exploration_noise")
         return fields
+
+
+def _with_seed_axis(x):
+    return {k: v[None] for k, v in x.items()} if isinstance(x, dict) else x[None]
+
+
+class SeedGroup:
+    """The agents that take one update of Algorithm 1 together: a ``TD3Agent`` alone (``K = 1``, its own networks
+    as they are) or the ``K`` seeds of a ``seeklib.agents.seed_stack.SeedStack`` (their parameters stacked, each
+    layer one batched product: ``seeklib.nets.stacked``). Every tensor carries a seed axis ``K`` before the batch
+    axis ``B``: ``obs (K, B, obs_dim)``, ``y (K, B)``, critic outputs ``(n_critics, K, B)``, losses ``(K,)``. The
+    losses are summed over seeds for the backward pass, so seed ``k``'s parameters get seed ``k``'s gradient, and
+    each seed's own optimiser then steps, clips and decays as it would alone."""
+
+    def __init__(self, agents: list[TD3Agent]):
+        from seeklib.nets.stacked import stack_nets
+
+        first = agents[0]
+        self.agents, self.config, self.device, self.bf16 = list(agents), first.config, first.device, first.bf16
+        self._low, self._high = first._low, first._high
+        self._policy_sigma, self._noise_clip = first._policy_sigma, first._noise_clip
+        for name in NETS:
+            setattr(self, name, stack_nets(agents, name))
+
+    @torch.no_grad()
+    def target(self, next_obs, rewards: torch.Tensor, terminated: torch.Tensor, noise: torch.Tensor | None = None):
+        """The critics' regression target y ``(K, B)`` (Algorithm 1, lines 9-10; seed 003's eq. 3 with one critic).
+
+        ``noise`` ``(K, B, act_dim)`` in action units replaces the draw from ``N(0, sigma~^2)`` (tests).
+        """
+        a_next = mu_next = self.actor_target(next_obs).float()
+        if noise is not None or self.config.policy_noise > 0:
+            if noise is None:
+                noise = self._smoothing_noise(mu_next.shape) * self._policy_sigma
+            a_next = smoothed_target_action(mu_next, noise, self._noise_clip, self._low, self._high)  # a~
+        q_next = self.critic_target(next_obs, a_next)  # (n_critics, K, B): Q'_i(s', a~)
+        return clipped_double_q_target(rewards, terminated, q_next, self.config.gamma, self.config.reward_scale)
+
+    def critic_loss(self, obs, actions, y) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(loss, q)``: ``sum_i mean_B (y - Q_i(s, a))^2`` per seed ``(K,)`` (seed 003's eq. 4 with one critic)
+        and ``Q_i(s, a)`` ``(n_critics, K, B)`` on the replayed actions (eq. 2)."""
+        q = self.critic(obs, actions)
+        return (q - y).square().mean(dim=-1).sum(dim=0), q
+
+    def actor_loss(self, obs) -> torch.Tensor:
+        """``-mean_B Q_1(s, mu(s))`` per seed ``(K,)`` (seed 003's eq. 5): the critic's weights are constants here,
+        so the gradient flows through ``Q_1`` into the actor only (the deterministic policy gradient)."""
+        return -self.critic.q1(obs, self.actor(obs).float(), detach_params=True).mean(dim=-1)
+
+    def _smoothing_noise(self, shape: torch.Size) -> torch.Tensor:
+        """Each seed's draw from its own generator, ``(K, B, act_dim)``: the numbers it would draw alone."""
+        return torch.stack([a._smoothing_noise(shape[1:]) for a in self.agents])
+
+    def _tensors(self, batches: list) -> tuple:
+        """``obs, actions, rewards, next_obs, terminated`` of the seeds' batches, stacked ``(K, B, ...)``."""
+
+        def stack(xs):
+            if isinstance(xs[0], dict):
+                return {k: stack([x[k] for x in xs]) for k in xs[0]}
+            return torch.as_tensor(np.stack(xs), device=self.device)
+
+        return tuple(stack([getattr(b, f) for b in batches]) for f in ("obs", "actions", "rewards", "next_obs",
+                                                                        "terminated"))  # fmt: skip
+
+    def _step(self, net: str, loss: torch.Tensor, moving: list[int]) -> None:
+        """Backpropagate the seeds' summed losses, then step the optimiser of each seed in ``moving``."""
+        flats = [getattr(a, f"_{net}_flat") for a in self.agents]
+        for flat in flats:
+            flat.zero_grad()
+        loss.sum().backward()
+        for k in moving:
+            if self.config.max_grad_norm > 0:
+                nn.utils.clip_grad_norm_([flats[k].param], self.config.max_grad_norm)
+            getattr(self.agents[k], f"{net}_opt").step()
+
+    def learn(self, batches: list, moving: list[int]) -> None:
+        """One iteration of Algorithm 1: critic step; every ``policy_delay``-th, actor step and soft targets.
+        ``batches[k]`` is seed ``k``'s minibatch; only the seeds in ``moving`` step (others' batches: placeholders)."""
+        cfg, agents = self.config, self.agents
+        if cfg.lr_decay_epochs > 0:  # seed 003's step decay, each seed by its own update count
+            for k in moving:
+                agents[k].actor_opt.param_groups[0]["lr"], agents[k].critic_opt.param_groups[0]["lr"] = agents[
+                    k
+                ].current_lr()
+        obs, actions, rewards, next_obs, terminated = self._tensors(batches)  # (K, B, ...)
+        with autocast_context(self.device, self.bf16):  # hidden layers only: outputs, y and losses are fp32
+            y = self.target(next_obs if cfg.target_state == "next" else obs, rewards, terminated)  # (K, B)
+            loss_q, q = self.critic_loss(obs, actions, y)  # (K,), (n_critics, K, B)
+        self._step("critic", loss_q, moving)
+        for k in moving:
+            agents[k].num_updates += 1
+            agents[k]._accumulate("critic", {"loss/critic": loss_q[k].detach(), "q/mean": q[:, k].detach().mean(),
+                                             "y/mean": y[k].mean()})  # fmt: skip
+        # the delayed actor and target step, per seed (after a resume a stack's seeds may count differently)
+        stepping = [k for k in moving if agents[k].num_updates % cfg.policy_delay == 0]
+        if stepping:
+            with autocast_context(self.device, self.bf16):
+                loss_pi = self.actor_loss(obs)  # (K,)
+            self._step("actor", loss_pi, stepping)
+            for k in stepping:  # theta' <- tau theta + (1 - tau) theta' (seeklib.targets.soft_update), flat tensors
+                a = agents[k]
+                soft_update(a._critic_target_flat.module, a._critic_flat.module, cfg.tau)
+                soft_update(a._actor_target_flat.module, a._actor_flat.module, cfg.tau)
+                a.num_actor_updates += 1
+                a._accumulate("actor", {"loss/actor": loss_pi[k].detach()})
 
 
 def value_estimate_bias(
