@@ -137,3 +137,18 @@ def test_a_new_agent_version_names_a_new_run_directory(tmp_path, monkeypatch):
     before = ss.variant_dir("v", {"tau": 0.005}, root=tmp_path)
     monkeypatch.setattr(DDPGAgent, "version", DDPGAgent.version + 1)
     assert ss.variant_dir("v", {"tau": 0.005}, root=tmp_path) != before
+
+
+def test_a_grid_run_is_cached_by_its_agents_version(monkeypatch):
+    """``run_grid`` reuses a finished run only while the agent computes what it computed: a version bump changes
+    the run's key (so it trains again); at the version the key started from, the key is what it was before the
+    version entered it (runs cached then still match)."""
+    from seeklib.agents.td3 import TD3Agent
+    from seeklib.experiments.grid import _VERSION_KEYED_FROM, RunSpec, _key
+
+    spec = RunSpec(name="hopper", algo="td3", env_id="Hopper-v5", seed=0, total_steps=100)
+    monkeypatch.setattr(TD3Agent, "version", _VERSION_KEYED_FROM["td3"])
+    assert '"version"' not in _key(spec)
+    before = _key(spec)
+    monkeypatch.setattr(TD3Agent, "version", _VERSION_KEYED_FROM["td3"] + 1)
+    assert _key(spec) != before and '"version": 2' in _key(spec)

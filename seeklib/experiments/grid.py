@@ -52,11 +52,21 @@ class RunSpec:
 _LATER_FIELDS = {"device": "auto", "kill_once_at_step": None, "loop_kwargs": {}}
 
 
+# The agents' versions when the version entered the key. At these it is left out, so runs cached before still match;
+# a later bump (CONTRIBUTING.md: when a change alters an agent's numbers) changes the key and the run trains anew.
+_VERSION_KEYED_FROM = {"dqn": 1, "d3qn": 2, "td3": 1, "ddpg": 2}
+
+
 def _key(spec: RunSpec) -> str:
+    from seeklib.agents import agent_version
+
     d = asdict(spec)
     for name, default in _LATER_FIELDS.items():
         if d[name] == default:
             del d[name]
+    version = agent_version(spec.algo)
+    if version != _VERSION_KEYED_FROM.get(spec.algo):
+        d["version"] = version
     return json.dumps(d, sort_keys=True, default=str)
 
 
