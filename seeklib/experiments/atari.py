@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from seeklib.experiments.grid import RunSpec
+from seeklib.experiments.grid import RunSpec, seed_specs
 
 # One switch per ingredient (D3QNConfig overrides); "d3qn" is the full recipe the others are compared with.
 ABLATIONS: dict[str, dict[str, Any]] = {
@@ -39,21 +39,9 @@ PUBLISHED = {
 
 def main_specs(budget: dict) -> list[RunSpec]:
     """One ``RunSpec`` per game and seed of ``budget["games"]`` / ``["seeds"]`` (the lesson's main runs)."""
-    return [
-        RunSpec(
-            name=f"{game}__d3qn",
-            algo="d3qn",
-            env_id=game,
-            seed=seed,
-            total_steps=total,
-            overrides=dict(budget["agent"]),
-            eval_every=budget["eval_every"],
-            eval_episodes=budget["eval_episodes"],
-            loop_kwargs={"eval_max_steps": budget["eval_max_steps"]},
-        )
-        for game, total in budget["games"].items()
-        for seed in budget["seeds"]
-    ]
+    return [spec for game, total in budget["games"].items()
+            for spec in seed_specs(f"{game}__d3qn", "d3qn", game, total, budget["agent"], budget["seeds"], budget,
+                                   eval_max_steps=budget["eval_max_steps"])]  # fmt: skip
 
 
 def ablation_specs(budget: dict) -> list[RunSpec]:
@@ -63,22 +51,10 @@ def ablation_specs(budget: dict) -> list[RunSpec]:
         for variant in ab["variants"]:
             if variant not in ABLATIONS:
                 raise ValueError(f"unknown ablation variant {variant!r}; valid: {', '.join(ABLATIONS)}")
-            if variant == "d3qn":
-                continue
-            specs += [
-                RunSpec(
-                    name=f"{game}__{variant}",
-                    algo="d3qn",
-                    env_id=game,
-                    seed=seed,
-                    total_steps=ab["steps"],
-                    overrides={**budget["agent"], **ABLATIONS[variant]},
-                    eval_every=budget["eval_every"],
-                    eval_episodes=budget["eval_episodes"],
-                    loop_kwargs={"eval_max_steps": budget["eval_max_steps"]},
-                )
-                for seed in ab["seeds"]
-            ]
+            if variant != "d3qn":
+                specs += seed_specs(f"{game}__{variant}", "d3qn", game, ab["steps"],
+                                    {**budget["agent"], **ABLATIONS[variant]}, ab["seeds"], budget,
+                                    eval_max_steps=budget["eval_max_steps"])  # fmt: skip
     return specs
 
 

@@ -48,6 +48,18 @@ class RunSpec:
         return f"{self.name}__seed{self.seed}"
 
 
+def seed_specs(name: str, algo: str, env_id: str, total_steps: int, overrides: dict[str, Any], seeds, budget: dict,
+               **loop_kwargs: Any) -> list[RunSpec]:  # fmt: skip
+    """One ``RunSpec`` per seed of ``seeds``: ``algo`` on ``env_id`` with config ``overrides``, evaluated as a
+    lesson's ``budget`` says (``eval_every``, ``eval_episodes``); ``loop_kwargs`` go to the loop
+    (``eval_max_steps``)."""
+    return [
+        RunSpec(name=name, algo=algo, env_id=env_id, seed=seed, total_steps=total_steps, overrides=dict(overrides),
+                eval_every=budget["eval_every"], eval_episodes=budget["eval_episodes"], loop_kwargs=dict(loop_kwargs))
+        for seed in seeds
+    ]  # fmt: skip
+
+
 # Fields added after runs were cached: left out of the key at their defaults, so old done.json files still match.
 _LATER_FIELDS = {"device": "auto", "kill_once_at_step": None, "loop_kwargs": {}}
 

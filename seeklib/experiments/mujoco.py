@@ -11,7 +11,7 @@ from typing import Any
 
 import pandas as pd
 
-from seeklib.experiments.grid import RunSpec
+from seeklib.experiments.grid import RunSpec, seed_specs
 
 #: TD3Config overrides of the overestimation experiment: DDPG is TD3 with its three fixes switched off.
 BIAS_VARIANTS: dict[str, dict[str, Any]] = {
@@ -22,39 +22,19 @@ BIAS_VARIANTS: dict[str, dict[str, Any]] = {
 
 def main_specs(budget: dict) -> list[RunSpec]:
     """One ``RunSpec`` per environment and seed of ``budget["envs"]`` / ``["seeds"]`` (the lesson's curves)."""
-    return [
-        RunSpec(
-            name=f"{env_id}__td3",
-            algo="td3",
-            env_id=env_id,
-            seed=seed,
-            total_steps=budget["total_steps"][env_id],
-            overrides={"learning_starts": budget["learning_starts"], **budget["curve_agent"]},
-            eval_every=budget["eval_every"],
-            eval_episodes=budget["eval_episodes"],
-        )
-        for env_id in budget["envs"]
-        for seed in budget["seeds"]
-    ]
+    overrides = {"learning_starts": budget["learning_starts"], **budget["curve_agent"]}
+    return [spec for env_id in budget["envs"]
+            for spec in seed_specs(f"{env_id}__td3", "td3", env_id, budget["total_steps"][env_id], overrides,
+                                   budget["seeds"], budget)]  # fmt: skip
 
 
 def bf16_specs(budget: dict, env_id: str = "Hopper-v5") -> list[RunSpec]:
     """The bf16 validation: TD3 on ``env_id`` with ``precision="bf16"`` for ``budget["bf16_steps"]`` per seed of
     ``budget["bf16_seeds"]``, otherwise the main runs' settings, so the main (fp32) runs' first ``bf16_steps`` are
     its reference (no schedule of TD3 depends on the total budget)."""
-    return [
-        RunSpec(
-            name=f"{env_id}__td3_bf16",
-            algo="td3",
-            env_id=env_id,
-            seed=seed,
-            total_steps=budget["bf16_steps"],
-            overrides={"learning_starts": budget["learning_starts"], **budget["curve_agent"], "precision": "bf16"},
-            eval_every=budget["eval_every"],
-            eval_episodes=budget["eval_episodes"],
-        )
-        for seed in budget["bf16_seeds"]
-    ]
+    overrides = {"learning_starts": budget["learning_starts"], **budget["curve_agent"], "precision": "bf16"}
+    return seed_specs(f"{env_id}__td3_bf16", "td3", env_id, budget["bf16_steps"], overrides, budget["bf16_seeds"],
+                      budget)  # fmt: skip
 
 
 def bias_curve(
