@@ -41,3 +41,20 @@ def test_bf16_specs_are_the_main_hopper_runs_in_bf16_at_the_validation_budget():
         assert s.total_steps == b["bf16_steps"] == 300_000 and s.run_name == f"Hopper-v5__td3_bf16__seed{s.seed}"
         assert s.overrides == {**main[s.seed].overrides, "precision": "bf16"}
         assert (s.eval_every, s.eval_episodes) == (main[s.seed].eval_every, main[s.seed].eval_episodes)
+
+
+@pytest.mark.timeout(300)
+def test_bias_curve_is_cached_by_everything_it_computes(tmp_path, monkeypatch):
+    """Asked again, the curve is read from its file (training nothing); any other setting computes a new one."""
+    kw = dict(seed=0, total_steps=200, every=100, episodes=1, learning_starts=100, hidden=(8,), batch_size=16)
+    first = xp.bias_curve(xp.BIAS_VARIANTS["td3"], cache_dir=tmp_path, **kw)
+    assert len(list(tmp_path.glob("bias_s0-*.csv"))) == 1
+
+    import seeklib.train
+
+    monkeypatch.setattr(seeklib.train, "train", lambda *a, **k: pytest.fail("a cached curve was trained again"))
+    again = xp.bias_curve(xp.BIAS_VARIANTS["td3"], cache_dir=tmp_path, **kw)
+    assert again.equals(first) or (again.to_numpy() == first.to_numpy()).all()
+    monkeypatch.undo()
+    xp.bias_curve(xp.BIAS_VARIANTS["ddpg"], cache_dir=tmp_path, **kw)
+    assert len(list(tmp_path.glob("bias_s0-*.csv"))) == 2

@@ -7,6 +7,7 @@ callback that measures ``value_estimate_bias`` every ``every`` steps. This modul
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import pandas as pd
@@ -44,15 +45,30 @@ def bias_curve(
     every: int,
     episodes: int,
     env_id: str = "Hopper-v5",
+    cache_dir: str | Path | None = None,
     **config: Any,
 ) -> pd.DataFrame:
     """Train TD3 with ``overrides`` (and ``config``) for ``total_steps`` and, every ``every`` steps once it has
     learned, measure its critic against the true return (``value_estimate_bias`` over ``episodes`` noise-free
-    episodes). One row per measurement: ``step``, ``q_estimate``, ``mc_return``, ``bias``, ``states``."""
+    episodes). One row per measurement: ``step``, ``q_estimate``, ``mc_return``, ``bias``, ``states``.
+
+    ``cache_dir``: keep the rows in ``cache_dir/bias_s<seed>-<hash>.csv``, named by everything the curve computes
+    (``seeklib.runs.spec_hash``, the agent's version included), and read them from there when asked again, so a
+    lesson re-executed costs its plots only."""
     import gymnasium as gym
 
+    from seeklib.agents import agent_version
     from seeklib.agents.td3 import TD3Agent, TD3Config, value_estimate_bias
+    from seeklib.runs import spec_hash
     from seeklib.train import Evaluation, train
+
+    cached = None
+    if cache_dir is not None:
+        spec = {"overrides": overrides, "config": config, "seed": seed, "total_steps": total_steps, "every": every,
+                "episodes": episodes, "env_id": env_id, "version": agent_version("td3")}  # fmt: skip
+        cached = Path(cache_dir) / f"bias_s{seed}-{spec_hash(spec)}.csv"
+        if cached.exists():
+            return pd.read_csv(cached)
 
     env, eval_env = gym.make(env_id), gym.make(env_id)
     agent = TD3Agent(env.observation_space, env.action_space, TD3Config(**config, **overrides), device="cpu", seed=seed)
@@ -65,4 +81,9 @@ def bias_curve(
 
     train(agent, env_id, total_steps, None, eval_every=0, seed=seed, progress=False,
           callbacks=[Evaluation(every, measure)])  # fmt: skip
-    return pd.DataFrame(rows, columns=["step", "q_estimate", "mc_return", "bias", "states"])
+    frame = pd.DataFrame(rows, columns=["step", "q_estimate", "mc_return", "bias", "states"])
+    if cached is not None:  # written then renamed: a stopped notebook leaves no half-written curve
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        frame.to_csv(cached.with_suffix(".csv.tmp"), index=False)
+        cached.with_suffix(".csv.tmp").replace(cached)
+    return frame
