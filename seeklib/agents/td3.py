@@ -685,8 +685,3 @@ def record_frames(
     if info is not None:
         info.update(steps=t, max_steps=(max_frames - 1) * every, capped=not done)
     return frames, ret
-
-
-def parameter_count(module: nn.Module) -> int:
-    """Number of trainable scalars in ``module``."""
-    return sum(p.numel() for p in module.parameters())

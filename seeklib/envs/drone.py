@@ -12,22 +12,10 @@ form, so any step length gives the exact first-order response:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-
-import numpy as np
 
 DRONE_RADIUS = 0.3  # m, the collision sphere
 BODY_RGBA = (0.15, 0.15, 0.18, 1.0)
 ROTOR_RGBA = (0.85, 0.85, 0.90, 1.0)
-
-
-@dataclass
-class DroneState:
-    """Position (3,) m, velocity (3,) m/s, yaw (rad, 0 = east, counter-clockwise)."""
-
-    position: np.ndarray
-    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    yaw: float = 0.0
 
 
 def track_velocity(position, velocity, v_cmd, h: float, tau: float) -> tuple[list[float], list[float]]:

@@ -293,7 +293,6 @@ class SourceSeekingEnv(gym.Env):
         self.ray_range = float(ray_range)
         self.substeps = int(substeps)
         self.shaped = R.ShapedReward(gamma=float(gamma))
-        self._speed_scale = np.array([self.max_speed, self.max_speed, self.max_vertical_speed])
 
         K = self.HISTORY
         self.state_dim = 1 + K + 3 * K + 3 + 1 + 2 + self.n_rays

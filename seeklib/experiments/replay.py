@@ -34,18 +34,6 @@ def autocorrelation(x: np.ndarray, max_lag: int = 20) -> np.ndarray:
     return np.stack([(x[: t - k] * x[k:]).mean(axis=0) / var for k in range(max_lag + 1)])
 
 
-def mean_pairwise_correlation(batch: np.ndarray) -> float:
-    """Mean |correlation| between distinct rows of a batch ``(B, D)`` after standardising each column.
-
-    A batch of consecutive states is nearly a repeat of one state (rows alike, value near 1); a batch drawn
-    at random from a large buffer has rows that are nearly independent (value near that of random pairs).
-    """
-    z = (batch - batch.mean(axis=0)) / (batch.std(axis=0) + 1e-12)
-    c = np.corrcoef(z)
-    off = c[~np.eye(len(c), dtype=bool)]
-    return float(np.nanmean(np.abs(off)))
-
-
 def window_correlation(
     states: np.ndarray, batch_size: int, rng: np.random.Generator, consecutive: bool, draws: int = 200
 ) -> float:
