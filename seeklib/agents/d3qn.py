@@ -32,6 +32,7 @@ import torch
 import torch.nn.functional as F
 
 from seeklib.agents.base import CheckpointMixin, rng_state, set_rng_state
+from seeklib.agents.dqn import dqn_targets
 from seeklib.buffers.frame_buffer import FrameReplayBuffer, PrioritizedFrameReplayBuffer
 from seeklib.device import PRECISIONS, autocast_context, native_bf16, resolve_device, use_bf16  # noqa: F401 (native_bf16: re-exported for lesson 05)
 from seeklib.nets.atari import DuelingQNetwork
@@ -117,7 +118,7 @@ def double_dqn_targets(
     chooser = q_next_online if double else q_next_target
     a_star = chooser.argmax(dim=1, keepdim=True)
     q_next = q_next_target.gather(1, a_star).squeeze(1)
-    return rewards + discounts * (1.0 - terminated) * q_next
+    return dqn_targets(rewards, terminated, q_next, discounts)  # DQN's target with gamma^m per transition
 
 
 def weighted_huber(q: torch.Tensor, y: torch.Tensor, weights: torch.Tensor, delta: float = 1.0) -> torch.Tensor:

@@ -65,8 +65,12 @@ class DQNConfig:
             raise ValueError(f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})")
 
 
-def dqn_targets(r: torch.Tensor, terminated: torch.Tensor, q_next: torch.Tensor, gamma: float) -> torch.Tensor:
-    """y = r + gamma (1 - terminated) q_next, all ``(B,)``; truncated transitions bootstrap like any other."""
+def dqn_targets(
+    r: torch.Tensor, terminated: torch.Tensor, q_next: torch.Tensor, gamma: float | torch.Tensor
+) -> torch.Tensor:
+    """y = r + gamma (1 - terminated) q_next, all ``(B,)``; truncated transitions bootstrap like any other.
+
+    ``gamma``: a float, or ``(B,)`` per transition (D3QN's n-step discounts gamma^m)."""
     return r + gamma * (1.0 - terminated) * q_next
 
 

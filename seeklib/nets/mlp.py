@@ -26,6 +26,15 @@ def mlp(
     return nn.Sequential(*layers)
 
 
+def register_action_box(module: nn.Module, act_dim: int, low, high) -> None:
+    """Buffers ``action_scale``, ``action_bias`` ``(act_dim,)`` of ``module``: ``a = tanh_out * scale + bias`` maps
+    [-1, 1] linearly onto the box ``[low, high]`` (scalars or ``(act_dim,)``; in the env's units)."""
+    low = torch.as_tensor(low, dtype=torch.float32).expand(act_dim).clone()
+    high = torch.as_tensor(high, dtype=torch.float32).expand(act_dim).clone()
+    module.register_buffer("action_scale", (high - low) / 2)
+    module.register_buffer("action_bias", (high + low) / 2)
+
+
 class QNetwork(nn.Module):
     """Q(s, .) for a discrete action space: ``(B, obs_dim) -> (B, n_actions)``."""
 
@@ -53,10 +62,7 @@ class Actor(nn.Module):
     ):
         super().__init__()
         self.net = mlp(obs_dim, hidden, act_dim, out_activation=nn.Tanh)
-        low = torch.as_tensor(action_low, dtype=torch.float32).expand(act_dim).clone()
-        high = torch.as_tensor(action_high, dtype=torch.float32).expand(act_dim).clone()
-        self.register_buffer("action_scale", (high - low) / 2)
-        self.register_buffer("action_bias", (high + low) / 2)
+        register_action_box(self, act_dim, action_low, action_high)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs) * self.action_scale + self.action_bias

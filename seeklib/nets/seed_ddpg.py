@@ -36,6 +36,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from seeklib.nets.mlp import register_action_box
+
 #: The frame size (height, width) that gives the listings' flatten size of 2880.
 AIRSIM_FRAME_HW = (144, 256)
 SEED_FLATTEN = 2880
@@ -163,10 +165,7 @@ class DictActor(nn.Module):
     def __init__(self, image_shape, action_dim: int, action_low=-1.0, action_high=1.0):
         super().__init__()
         self.net = SeedActor(image_shape, action_dim)
-        low = torch.as_tensor(action_low, dtype=torch.float32).expand(action_dim).clone()
-        high = torch.as_tensor(action_high, dtype=torch.float32).expand(action_dim).clone()
-        self.register_buffer("action_scale", (high - low) / 2)
-        self.register_buffer("action_bias", (high + low) / 2)
+        register_action_box(self, action_dim, action_low, action_high)
 
     def forward(self, obs: dict) -> torch.Tensor:
         return self.net(obs["image"], obs["sensor"]) * self.action_scale + self.action_bias
