@@ -753,10 +753,19 @@ def _is_rate(name: str) -> bool:
 
 def _cell(column: str, v: Any, pct: bool = False) -> str:
     """One table cell: rates (``pct``, or a ``*success*`` / ``*_rate`` column) as percentages, booleans as
-    yes/no, ``—`` for none."""
+    yes/no, a ``*ci95`` / ``*_interval`` pair as ``[low, high]``, a ``seeds`` list as seeds, ``—`` for none."""
     if isinstance(v, bool):
         return "yes" if v else "no"
-    kind = "pct" if (pct or _is_rate(column)) and is_number(v) and 0 <= v <= 1 else "num"
+    column = str(column)
+    if column.endswith(("ci95", "_interval")) and isinstance(v, list) and len(v) == 2 and all(map(is_number, v)):
+        k = "pct" if (pct or _is_rate(column)) and all(0 <= x <= 1 for x in v) else "num"
+        return f"[{_num(v[0], k)}, {_num(v[1], k)}]"  # an interval, not two values to average
+    if isinstance(v, list) and None in v and any(map(is_number, v)):  # one value per seed, some not measured yet
+        return ", ".join("—" if x is None else _cell(column, x, pct) for x in v)
+    if column == "seeds" or column.endswith("_seeds"):
+        kind = "seeds"
+    else:
+        kind = "pct" if (pct or _is_rate(column)) and is_number(v) and 0 <= v <= 1 else "num"
     text = format_value(v, kind)
     return "—" if text is None else text.replace("|", "\\|")
 

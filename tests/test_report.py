@@ -248,3 +248,13 @@ def test_committed_files_pass_the_available_check(monkeypatch):
         with report.committed_tree(REPO) as head:  # HEAD, not files a running notebook is writing right now
             problems, _ = report.check(head, available=True)
     assert problems == [], "\n".join(problems)
+
+
+def test_table_cells_print_intervals_seeds_and_unmeasured_seeds_for_a_reader():
+    from seeklib.report import _cell
+
+    assert _cell("eval_return_ci95", [-0.3, 2.5]) == "[-0.3, 2.5]"  # an interval, not "1.1 ± 2 (n = 2)"
+    assert _cell("success_rate_ci95", [0.5, 0.9]) == "[50 %, 90 %]"
+    assert _cell("seeds", [0, 1, 2]) == "3 seeds (0, 1, 2)"  # not "1 ± 1 (n = 3)"
+    assert _cell("agent_steps_per_s", [61.3, None]) == "61.3, —"  # one value per seed, one not measured yet
+    assert _cell("score", [1.0, 3.0]) == "2 ± 1.414 (n = 2)"  # values of seeds still average
