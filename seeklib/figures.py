@@ -67,24 +67,27 @@ def _clean(x: Any) -> Any:
     return x
 
 
-def _sidecar(notebook: str, profile: str, seeds, metrics: dict, started: float | None) -> dict[str, Any]:
-    return _clean(
-        {
-            "notebook": notebook,
-            "profile": profile,
-            "git_commit": git_commit(),
-            "seeds": list(seeds or []),
-            "wall_time_s": round(time.time() - started, 1) if started else None,
-            "machine": machine(),
-            "metrics": metrics or {},
-        }
-    )
+def _sidecar(notebook: str, profile: str, seeds, metrics: dict, started: float | None, runs=None) -> dict[str, Any]:
+    from seeklib.runs import training_provenance
+
+    sidecar = {
+        "notebook": notebook,
+        "profile": profile,
+        "git_commit": git_commit(),
+        "seeds": list(seeds or []),
+        "wall_time_s": round(time.time() - started, 1) if started else None,  # this notebook's execution
+        "machine": machine(),
+        "metrics": metrics or {},
+    }
+    if runs is not None:  # the trainings it read, which a notebook reusing cached runs did not pay for itself
+        sidecar["training"] = training_provenance(runs)
+    return _clean(sidecar)
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
-    tmp.replace(path)
+    from seeklib.runs import write_text_atomic
+
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
 
 
 class SavedFile(type(Path())):
@@ -162,10 +165,16 @@ def savefig(
     return SavedFigure(png)
 
 
-def write_results(notebook: str, *, profile: str, seeds=(), metrics: dict, started: float | None = None) -> Path:
-    """Write the notebook's headline metrics to ``<figures_dir>/<notebook>.json``."""
+def write_results(
+    notebook: str, *, profile: str, seeds=(), metrics: dict, started: float | None = None, runs=None
+) -> Path:
+    """Write the notebook's headline metrics to ``<figures_dir>/<notebook>.json``.
+
+    ``runs``: the run directories the metrics come from; the sidecar then says what trained them
+    (``training``: their total training wall time, commits and CPUs, ``seeklib.runs.training_provenance``).
+    """
     path = figures_dir(profile) / f"{notebook}.json"
-    _write_json(path, _sidecar(notebook, profile, seeds, metrics, started))
+    _write_json(path, _sidecar(notebook, profile, seeds, metrics, started, runs))
     return SavedFile(path)
 
 

@@ -652,20 +652,20 @@ class ReportContext:
     def provenance_table(self) -> str:
         """One row per lesson: where its results came from."""
         rows = [
-            "| lesson | profile | commit | seeds | wall time | machine |",
-            "| --- | --- | --- | --- | --- | --- |",
+            "| lesson | profile | commit | seeds | notebook wall time | training of its runs | machine |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
         ]
         for stem in REQUIRED_METRICS:
             res = self.results(stem)
             if res is None:
-                rows.append(f"| {stem} | {MISSING} | | | | |")
+                rows.append(f"| {stem} | {MISSING} | | | | | |")
                 continue
             seeds = res.get("seeds")
             wall = res.get("wall_time_s")
             rows.append(
                 f"| {stem} | {res.get('profile', '?')} | `{str(res.get('git_commit', '?'))[:12]}` | "
-                f"{format_value(seeds, 'seeds') or '—'} | "
-                f"{_hms(wall) if is_number(wall) else '—'} | {_machine(res.get('machine'))} |"
+                f"{format_value(seeds, 'seeds') or '—'} | {_hms(wall) if is_number(wall) else '—'} | "
+                f"{_training(res.get('training'))} | {_machine(res.get('machine'))} |"
             )
         return "\n".join(rows)
 
@@ -880,6 +880,16 @@ def _machine(m: Any) -> str:
     parts = [m.get("cuda") or m.get("processor"), f"{m['cpu_count']} cores" if m.get("cpu_count") else None,
              f"torch {m['torch']}" if m.get("torch") else None]  # fmt: skip
     return ", ".join(str(p) for p in parts if p) or "—"
+
+
+def _training(t: Any) -> str:
+    """A sidecar's ``training`` (``seeklib.runs.training_provenance``) in a few words: runs, their summed training
+    wall time, the commits and CPUs that trained them; ``—`` for a sidecar written before it was recorded."""
+    if not isinstance(t, dict) or not t.get("runs"):
+        return "—"
+    commits = ", ".join(f"`{c[:12]}`" if c != "unknown" else "commit not recorded" for c in t.get("commits", {}))
+    cpus = ", ".join(t.get("cpus", {}))
+    return f"{t['runs']} runs, {_hms(t.get('wall_time_s') or 0)} in all; {commits}; {cpus}"
 
 
 def _provenance(meta: dict) -> str:

@@ -75,8 +75,30 @@ def git_commit(path: str | os.PathLike | None = None) -> str:
             check=True,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
+        return exported_commit()
     return f"{sha}-dirty" if dirty else sha
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename in the same folder: a reader (or a node
+    of a shared run store) sees the old file or the new one, never half of one."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def exported_commit() -> str:
+    """Outside a git checkout: the commit a ``git archive`` export was made from, else ``unknown``.
+
+    ``seeklib/COMMIT`` holds ``$Format:%H$``, which ``git archive`` replaces by the commit (``.gitattributes``:
+    ``export-subst``), so long runs trained from a frozen export of the code still name the commit they ran.
+    """
+    try:
+        text = (Path(__file__).resolve().parent / "COMMIT").read_text().strip()
+    except OSError:
+        return "unknown"
+    return text if len(text) == 40 and all(c in "0123456789abcdef" for c in text) else "unknown"
 
 
 def cpu_name() -> str:
@@ -103,6 +125,35 @@ def provenance() -> dict[str, Any]:
         "python": platform.python_version(),
         "torch": torch.__version__,
     }
+
+
+def training_provenance(run_dirs) -> dict[str, Any]:
+    """What trained a lesson's runs, for its sidecar: ``{"runs", "wall_time_s", "commits", "cpus"}``.
+
+    ``wall_time_s`` is the sum over runs of each run's own training wall time (seconds, resumed attempts added up;
+    from ``provenance.json``, or the checkpoint of a run written before it kept it there); ``commits`` and
+    ``cpus`` count runs per training commit (``provenance.json``, rewritten at each start and resume: the last
+    attempt's) and per CPU. Run directories that do not exist are skipped.
+    """
+    from seeklib.checkpoint import load_checkpoint
+
+    out: dict[str, Any] = {"runs": 0, "wall_time_s": 0.0, "commits": {}, "cpus": {}}
+    for run_dir in map(Path, run_dirs):
+        if not run_dir.is_dir():
+            continue
+        try:
+            prov = json.loads((run_dir / "provenance.json").read_text())
+        except (OSError, ValueError):
+            prov = {}
+        wall = prov.get("wall_time_s")
+        if wall is None and (run_dir / "checkpoint.pt").exists():
+            wall = load_checkpoint(run_dir / "checkpoint.pt").get("train", {}).get("wall_time_s")
+        out["runs"] += 1
+        out["wall_time_s"] += float(wall or 0.0)
+        for key, value in (("commits", prov.get("git_commit", "unknown")), ("cpus", prov.get("cpu", "unknown"))):
+            out[key][value] = out[key].get(value, 0) + 1
+    out["wall_time_s"] = round(out["wall_time_s"], 1)
+    return out
 
 
 def spec_hash(spec: dict[str, Any], length: int = 10) -> str:

@@ -257,7 +257,7 @@ def train(
     import contextlib
 
     from seeklib.device import keep_freed_memory
-    from seeklib.runs import GracefulStop, provenance
+    from seeklib.runs import GracefulStop, provenance, write_text_atomic
 
     seed_everything(seed)
     keep_freed_memory()  # ~20 % faster updates on a CPU (seeklib.device)
@@ -306,7 +306,9 @@ def train(
             logger.truncate_after(step)
         elif resume:
             print(f"--resume: no checkpoint in {run_dir}; starting a fresh run there")
-        (run_dir / "provenance.json").write_text(json.dumps({**provenance(), "resumes": resumes}, indent=2))
+        run_provenance = {**provenance(), "resumes": resumes}
+        timed = {**run_provenance, "step": step, "wall_time_s": round(wall_before, 1)}
+        write_text_atomic(run_dir / "provenance.json", json.dumps(timed, indent=2))
 
     venv = vector_env() if vector_env is not None else sync_vector_env(lambda train: _make(make_env, train), num_envs)
     n = int(venv.num_envs)
@@ -331,6 +333,9 @@ def train(
         # replay-<step>.pt first, then the checkpoint.pt that names it: a kill between the two writes leaves the
         # previous checkpoint with its own replay file, never a buffer newer than the checkpoint
         save_run_checkpoint(run_dir, agent.checkpoint(), state, replay)
+        # the run's own training time beside its commit and machine, for the sidecars of the lessons that read it
+        timed = {**run_provenance, "step": run.step, "wall_time_s": round(state["wall_time_s"], 1)}
+        write_text_atomic(run_dir / "provenance.json", json.dumps(timed, indent=2))
         (run_dir / "buffer.pt").unlink(missing_ok=True)  # the old layout's buffer, superseded from here on
 
     returns: list[float] = []

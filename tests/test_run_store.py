@@ -152,3 +152,48 @@ def test_a_grid_run_is_cached_by_its_agents_version(monkeypatch):
     before = _key(spec)
     monkeypatch.setattr(TD3Agent, "version", _VERSION_KEYED_FROM["td3"] + 1)
     assert _key(spec) != before and '"version": 2' in _key(spec)
+
+
+def test_training_provenance_adds_up_runs_and_reads_old_runs_from_their_checkpoint(tmp_path):
+    from seeklib.runs import training_provenance
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    (a / "provenance.json").write_text(json.dumps({"git_commit": "c" * 40, "cpu": "X", "wall_time_s": 100.0}))
+    # a run of older code: its provenance.json has no time, its checkpoint does
+    (b / "provenance.json").write_text(json.dumps({"git_commit": "unknown", "cpu": "X"}))
+    save_checkpoint(b / "checkpoint.pt", {"state": {}, "train": {"step": 5, "wall_time_s": 50.5}})
+    out = training_provenance([a, b])
+    assert out == {"runs": 2, "wall_time_s": 150.5, "commits": {"c" * 40: 1, "unknown": 1}, "cpus": {"X": 2}}
+
+
+def test_an_export_of_the_code_names_its_commit(tmp_path, monkeypatch):
+    """``git archive`` fills seeklib/COMMIT (export-subst); outside git, git_commit() reads it."""
+    import subprocess
+    from pathlib import Path
+
+    import seeklib.runs as runs
+
+    root = Path(runs.__file__).resolve().parents[1]
+    attrs = subprocess.run(["git", "check-attr", "export-subst", "seeklib/COMMIT"], cwd=root, capture_output=True,
+                           text=True).stdout  # fmt: skip
+    if "seeklib/COMMIT" in attrs:  # inside a checkout: the attribute that makes git archive fill it is set
+        assert attrs.strip().endswith("set")
+    fake = tmp_path / "seeklib"
+    fake.mkdir()
+    monkeypatch.setattr(runs, "__file__", str(fake / "runs.py"))
+    assert runs.exported_commit() == "unknown"  # no COMMIT file
+    (fake / "COMMIT").write_text("$Format:%H$\n")  # not filled in (a copy, not an export)
+    assert runs.exported_commit() == "unknown"
+    (fake / "COMMIT").write_text("0123456789abcdef0123456789abcdef01234567\n")
+    assert runs.exported_commit() == "0123456789abcdef0123456789abcdef01234567"
+
+
+def test_the_report_provenance_table_shows_what_trained_the_runs():
+    from seeklib.report import _training
+
+    t = {"runs": 6, "wall_time_s": 3 * 3600 + 61, "commits": {"810e5c6ae3f5c296": 4, "unknown": 2},
+         "cpus": {"AMD EPYC": 6}}  # fmt: skip
+    assert _training(t) == "6 runs, 3:01:01 in all; `810e5c6ae3f5`, commit not recorded; AMD EPYC"
+    assert _training(None) == "—"

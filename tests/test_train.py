@@ -197,3 +197,21 @@ def test_an_old_run_directory_with_buffer_pt_still_resumes(tmp_path):
     _assert_same_buffer(second.buffer, first.buffer)
     train(agent(), make, 600, tmp_path, resume=True, **kw)  # the next checkpoint moves the run to the new layout
     assert not (tmp_path / "buffer.pt").exists() and (tmp_path / "replay-0000000600.pt").exists()
+
+
+def test_provenance_json_keeps_the_runs_own_training_time_across_a_resume(tmp_path):
+    from seeklib.runs import training_provenance
+
+    kw = dict(eval_every=None, log_every=200, checkpoint_every=400, progress=False)
+    train(agent(), make, 1_200, tmp_path, _stop_at=1_000, **kw)  # "killed" at 1,000; last checkpoint at 800
+    first = json.loads((tmp_path / "provenance.json").read_text())
+    assert first["step"] == 800 and first["wall_time_s"] > 0 and first["resumes"] == 0
+    train(agent(), make, 1_200, tmp_path, resume=True, **kw)
+    prov = json.loads((tmp_path / "provenance.json").read_text())
+    assert prov["step"] == 1_200 and prov["resumes"] == 1
+    assert prov["wall_time_s"] >= first["wall_time_s"]  # the attempts add up
+    ckpt = load_checkpoint(tmp_path)["train"]
+    assert prov["wall_time_s"] == pytest.approx(ckpt["wall_time_s"], abs=0.1)
+    summary = training_provenance([tmp_path, tmp_path / "never-trained"])
+    assert summary["runs"] == 1 and summary["wall_time_s"] == prov["wall_time_s"]
+    assert summary["commits"] == {prov["git_commit"]: 1} and sum(summary["cpus"].values()) == 1

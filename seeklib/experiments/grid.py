@@ -24,6 +24,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from seeklib.executors import Executor, RunFailedError, RunResult, backend_setting, get_executor
+from seeklib.runs import write_text_atomic
 
 
 @dataclass
@@ -82,12 +83,6 @@ def _key(spec: RunSpec) -> str:
     return json.dumps(d, sort_keys=True, default=str)
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)  # a rename: a reader (or a node of a shared store) sees the old file or the new one
-
-
 def run_one(spec: RunSpec, run_dir: str | Path) -> str:
     """Train one spec into ``run_dir`` on one thread (so two runs share two cores without thrashing).
 
@@ -111,7 +106,7 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
         stale = [run_dir / n for n in ("done.json", "checkpoint.pt", "buffer.pt", "killed_once")]
         for path in stale + list(run_dir.glob("replay-*.pt")):
             path.unlink(missing_ok=True)
-        _write_atomic(started, key)
+        write_text_atomic(started, key)
     kill_at = spec.kill_once_at_step if not (run_dir / "killed_once").exists() else None
 
     if spec.algo == "d3qn":  # the vectorised ALE loop of its own, as the CLI runs it
@@ -166,8 +161,8 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
             f"{spec.run_name} stopped at step {result['step']} of {spec.total_steps} (signal {result.get('signum')}); "
             "its checkpoint is kept: run the grid again to resume it"
         )
-    _write_atomic(run_dir / "wall_time.json", json.dumps({"wall_time_s": time.time() - start, "resumed": resume}))
-    _write_atomic(run_dir / "done.json", key)
+    write_text_atomic(run_dir / "wall_time.json", json.dumps({"wall_time_s": time.time() - start, "resumed": resume}))
+    write_text_atomic(run_dir / "done.json", key)
     return str(run_dir)
 
 

@@ -553,6 +553,7 @@ class Variants:
         self.root = Path(root)
         self.workers = int(workers or budget.get("workers", 1))
         self.backend = backend
+        self.used: list[Path] = []  # every run directory ``run`` returned, once (what the lesson's numbers rest on)
 
     def call(self, name: str, base: dict, *, seed: int = 0, reward: str = "shaped", record_visits: bool = False,
              algo: str = "ddpg", forests: int | None = None, env: dict | None = None, long: bool = False,
@@ -579,7 +580,9 @@ class Variants:
         }  # fmt: skip
 
     def run(self, calls: list[dict]) -> list[dict]:
-        return run_variants(calls, workers=self.workers, backend=self.backend)
+        runs = run_variants(calls, workers=self.workers, backend=self.backend)
+        self.used += [d for d in dict.fromkeys(Path(r["run_dir"]) for r in runs) if d not in self.used]
+        return runs
 
     def settings(self, settings: dict[str, tuple[str, dict, dict]], seeds=None) -> dict[str, list[dict]]:
         """``{label: (name, base, call kwargs)}`` -> ``{label: [run per seed]}``, every run in one batch (so the
