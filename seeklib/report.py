@@ -1020,16 +1020,55 @@ def readme_text(root: Path | None = None, figures: Path | None = None) -> str:
     return render(Path(figures or figures_dir("report", root)), "../figures", root=root).markdown
 
 
+# The project README's results block: between these lines, written by ``write_readme``, checked by ``check``.
+RESULTS_START = "<!-- results: generated from figures/ by `python -m seeklib.report readme`; do not edit -->"
+RESULTS_END = "<!-- /results -->"
+
+
+def readme_results(figures: Path) -> str:
+    """The project README's results at a glance: the report's comparison table, from the results files in
+    ``figures``, with the lessons whose runs are still training named (``complete`` false in their file)."""
+    ctx = ReportContext(figures, "figures")
+    training = []
+    for stem in REQUIRED_METRICS:
+        done = ((ctx.results(stem) or {}).get("metrics") or {}).get("complete", True)
+        if done is False or (isinstance(done, dict) and not all(done.values())):
+            training.append(f"[`{stem}`](notebooks/{stem}.ipynb)")
+    still = (f" Still training, so their numbers are partial (the report says how far each run got): "
+             f"{', '.join(training)}." if training else "")  # fmt: skip
+    return "\n".join([
+        RESULTS_START,
+        "",
+        "Every number below is read from the results files `figures/NN_*.json` that the lessons write in the "
+        "`report` profile; the [report](report/README.md) has the figures, the intervals over seeds and the "
+        f"provenance of each.{still}",
+        "",
+        ctx.comparison_table(),
+        "",
+        RESULTS_END,
+    ])  # fmt: skip
+
+
+def with_readme_results(readme: str, figures: Path) -> str:
+    """``readme`` with its results block replaced by ``readme_results(figures)`` (unchanged without one)."""
+    start, end = readme.find(RESULTS_START), readme.find(RESULTS_END)
+    if start < 0 or end < start:
+        return readme
+    return readme[:start] + readme_results(figures) + readme[end + len(RESULTS_END) :]
+
+
 def write_readme(root: Path | None = None, committed: bool = False) -> Path:
-    """Rewrite ``report/README.md`` from ``figures/`` (with ``committed``: from the figures of ``HEAD`` only,
-    leaving out results that a running or uncommitted notebook has just written)."""
+    """Rewrite ``report/README.md`` and the results block of the project's ``README.md`` from ``figures/`` (with
+    ``committed``: from the figures of ``HEAD`` only, leaving out results that a running or uncommitted notebook
+    has just written)."""
     root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
     path = root / "report" / "README.md"
-    if committed:
-        with committed_tree(root) as head:
-            path.write_text(readme_text(root, figures=head / "figures"))
-    else:
-        path.write_text(readme_text(root))
+    with contextlib.ExitStack() as stack:
+        figures = stack.enter_context(committed_tree(root)) / "figures" if committed else figures_dir("report", root)
+        path.write_text(readme_text(root, figures=figures))
+        project = root / "README.md"
+        if project.exists():
+            project.write_text(with_readme_results(project.read_text(), figures))
     return path
 
 
@@ -1037,7 +1076,8 @@ def write_readme(root: Path | None = None, committed: bool = False) -> Path:
 def committed_tree(root: Path):
     """A temporary copy of ``figures/`` and ``report/`` as committed at ``HEAD`` (what CI checks out)."""
     with tempfile.TemporaryDirectory(prefix="seeklib-head-") as tmp:
-        archive = subprocess.run(["git", "archive", "HEAD", "figures", "report"], cwd=root, capture_output=True)
+        archive = subprocess.run(["git", "archive", "HEAD", "figures", "report", "README.md"], cwd=root,
+                                 capture_output=True)  # fmt: skip
         if archive.returncode != 0:  # a path not committed yet: take what there is
             archive = subprocess.run(["git", "archive", "HEAD", "report"], cwd=root, capture_output=True)
         if archive.returncode != 0:
@@ -1152,6 +1192,10 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
         stale = ("report/README.md is stale (it differs from the template rendered with figures/); "
                  "run `python -m seeklib.report readme`")  # fmt: skip
         # While lessons land one by one, a figure committed without the rebuilt report is a note, not a failure.
+        (notes if available else problems).append(stale)
+    project = root / "README.md"
+    if project.exists() and project.read_text() != with_readme_results(project.read_text(), fig_dir):
+        stale = "README.md's results block is stale (it differs from figures/); run `python -m seeklib.report readme`"
         (notes if available else problems).append(stale)
     if not available:
         for stem, name in result.missing_metrics:

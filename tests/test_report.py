@@ -258,3 +258,24 @@ def test_table_cells_print_intervals_seeds_and_unmeasured_seeds_for_a_reader():
     assert _cell("seeds", [0, 1, 2]) == "3 seeds (0, 1, 2)"  # not "1 ± 1 (n = 3)"
     assert _cell("agent_steps_per_s", [61.3, None]) == "61.3, —"  # one value per seed, one not measured yet
     assert _cell("score", [1.0, 3.0]) == "2 ± 1.414 (n = 2)"  # values of seeds still average
+
+
+def test_the_project_readme_results_block_is_generated_and_checked(project):
+    fig = full(project)
+    readme = project / "README.md"
+    readme.write_text(f"# intro\n\n{report.RESULTS_START}\nhand-typed 99 %\n{report.RESULTS_END}\n\n## more\n")
+    problems, _ = report.check(project)
+    assert any("README.md's results block is stale" in p for p in problems)
+    report.write_readme(project)
+    text = readme.read_text()
+    assert text.startswith("# intro\n\n") and text.endswith("\n\n## more\n") and "hand-typed" not in text
+    assert "| task | method | this project |" in text  # the report's comparison table, from figures/
+    assert report.check(project)[0] == []
+    assert "Still training" not in text  # every lesson complete here
+    results = json.loads((fig / "05_d3qn_atari.json").read_text())
+    results["metrics"]["complete"] = False
+    (fig / "05_d3qn_atari.json").write_text(json.dumps(results))
+    report.write_readme(project)
+    assert (
+        "Still training, so their numbers are partial" in readme.read_text() and "`05_d3qn_atari`" in readme.read_text()
+    )
