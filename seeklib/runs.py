@@ -51,7 +51,7 @@ def lesson_runs(notebook: str, profile: str) -> Path:
 
 
 # What a report run itself writes: its own outputs do not make the code that wrote them "dirty".
-RESULT_PATHS = ("figures", "report/README.md")
+RESULT_PATHS = ("figures", "report/README.md", "README.md")  # README.md: its results block is generated
 
 
 def git_commit(path: str | os.PathLike | None = None) -> str:
