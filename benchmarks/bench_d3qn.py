@@ -1,6 +1,7 @@
 """D3QN speed on this CPU: the whole training loop against a plain fp32 PyTorch DQN loop of the same size.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_d3qn.py [--env PongNoFrameskip-v4] [--steps 4000] [--threads 1]
+        [--json benchmarks/results/bench_d3qn.json]
 
 Both loops learn on the same game with the same network (Nature torso + dueling head), batch 32, after the
 same warm-up. The plain loop updates once per 4 agent steps (CleanRL's rate); seeklib's loop runs twice, with
@@ -127,6 +128,8 @@ def main() -> None:
     p.add_argument("--train_freq", type=int, default=8, help="the report recipe's 8 (the plain loop: 4)")
     p.add_argument("--eval_every", type=int, default=50_000, help="the report's evaluation period (amortised)")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--json", default=None, help="also write the figures here (the report reads "
+                   "benchmarks/results/bench_d3qn.json)")  # fmt: skip
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
@@ -151,6 +154,7 @@ def main() -> None:
         f"plain fp32 DQN loop (one game, one update of 32 per 4 steps): {plain:.1f} agent steps/s wall, "
         f"{plain_cpu:.1f} per CPU second"
     )
+    loops = {}
     for freq, ours, ours_cpu, updates in rows:
         label = "the report recipe" if freq == args.train_freq else "the plain loop's replay ratio"
         with_eval = 1.0 / (1.0 / ours_cpu + eval_s / args.eval_every)
@@ -159,10 +163,39 @@ def main() -> None:
             f"{ours_cpu:.1f} per CPU second ({updates} updates) -> {ours_cpu / plain_cpu:.2f}x the plain loop; "
             f"with one 10-game evaluation ({eval_s:.1f} CPU s) every {args.eval_every:,} steps: {with_eval:.1f}"
         )
-    print(
-        f"CPU: {os.uname().machine}, torch capability {torch.backends.cpu.get_cpu_capability()}, "
-        f"native bf16: {__import__('seeklib.agents.d3qn', fromlist=['x']).native_bf16(torch.device('cpu'))}"
-    )
+        loops["recipe" if freq == args.train_freq else "plain_ratio"] = {
+            "train_freq": freq, "steps_per_s_wall": ours, "steps_per_cpu_s": ours_cpu, "updates": updates,
+            "ratio_to_plain": ours_cpu / plain_cpu, "steps_per_cpu_s_with_eval": with_eval,
+        }  # fmt: skip
+    from seeklib.device import native_bf16
+    from seeklib.runs import cpu_name, git_commit, write_text_atomic
+
+    bf16 = native_bf16(torch.device("cpu"))
+    capability = torch.backends.cpu.get_cpu_capability()
+    print(f"CPU: {cpu_name()} ({os.uname().machine}), torch capability {capability}, native bf16: {bf16}")
+    if args.json:
+        import json
+
+        out = {
+            "benchmark": "bench_d3qn",
+            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "git_commit": git_commit(),
+            "cpu": cpu_name(),
+            "cpu_capability": capability,
+            "native_bf16": bf16,
+            "threads": args.threads,
+            "load_average": os.getloadavg()[0],
+            "env": args.env,
+            "timed_steps": args.steps,
+            "num_envs": args.num_envs,
+            "plain": {"train_freq": 4, "steps_per_s_wall": plain, "steps_per_cpu_s": plain_cpu},
+            "seeklib": loops,
+            "eval_cpu_s": eval_s,
+            "eval_every": args.eval_every,
+            "update_ms": ut,
+        }
+        write_text_atomic(args.json, json.dumps(out, indent=1) + "\n")
+        print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":
