@@ -131,6 +131,9 @@ def main() -> None:
     p.add_argument("--json", default=None, help="also write the figures here (the report reads "
                    "benchmarks/results/bench_d3qn.json)")  # fmt: skip
     args = p.parse_args()
+    from seeklib.runs import git_commit
+
+    commit = git_commit()  # the code this process loaded (later edits to the tree do not run here)
     torch.set_num_threads(args.threads)
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
     print(
@@ -168,7 +171,7 @@ def main() -> None:
             "ratio_to_plain": ours_cpu / plain_cpu, "steps_per_cpu_s_with_eval": with_eval,
         }  # fmt: skip
     from seeklib.device import native_bf16
-    from seeklib.runs import cpu_name, git_commit, write_text_atomic
+    from seeklib.runs import cpu_name, write_text_atomic
 
     bf16 = native_bf16(torch.device("cpu"))
     capability = torch.backends.cpu.get_cpu_capability()
@@ -179,7 +182,7 @@ def main() -> None:
         out = {
             "benchmark": "bench_d3qn",
             "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-            "git_commit": git_commit(),
+            "git_commit": commit,
             "cpu": cpu_name(),
             "cpu_capability": capability,
             "native_bf16": bf16,

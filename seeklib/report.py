@@ -663,7 +663,7 @@ class ReportContext:
             seeds = res.get("seeds")
             wall = res.get("wall_time_s")
             rows.append(
-                f"| {stem} | {res.get('profile', '?')} | `{str(res.get('git_commit', '?'))[:12]}` | "
+                f"| {stem} | {res.get('profile', '?')} | `{short_commit(res.get('git_commit'))}` | "
                 f"{format_value(seeds, 'seeds') or '—'} | {_hms(wall) if is_number(wall) else '—'} | "
                 f"{_training(res.get('training'))} | {_machine(res.get('machine'))} |"
             )
@@ -734,6 +734,29 @@ class ReportContext:
         if v is None:
             return f"{label}: {MISSING}"
         return f"{label}: {'met' if v >= bound else '**not met**'}"
+
+    def benchmark_d3qn(self) -> str:
+        """The D3QN loop's speed, in words, from ``benchmarks/results/bench_d3qn.json`` (``bench_d3qn.py --json``):
+        the report recipe beside a plain fp32 DQN loop measured in the same run, and issue 14's target of 110."""
+        path = self.source.parent / "benchmarks" / "results" / "bench_d3qn.json"
+        b = read_json(path)
+        if b is None:
+            return f"{MISSING} (`python benchmarks/bench_d3qn.py --json {path.relative_to(self.source.parent)}`)"
+        recipe, plain = b["seeklib"]["recipe"], b["plain"]
+        same = b["seeklib"].get("plain_ratio")
+        per_core = recipe["steps_per_cpu_s_with_eval"]
+        verdict = "met" if per_core >= 110 else "**not met**"
+        same_text = (f"; at the plain loop's replay ratio (one update per 4 steps) it makes "
+                     f"{same['steps_per_cpu_s']:.1f}, {same['ratio_to_plain']:.2f}×" if same else "")  # fmt: skip
+        return (
+            f"`benchmarks/bench_d3qn.py` on {b['cpu']} ({b['cpu_capability']}, native bf16: "
+            f"{'yes' if b['native_bf16'] else 'no'}; {b['threads']} thread, load average {b['load_average']:.1f}; "
+            f"{b['date']}, commit `{short_commit(b['git_commit'])}`): the report recipe ({b['num_envs']} games, "
+            f"one update of 32 per {recipe['train_freq']} agent steps) makes {recipe['steps_per_cpu_s']:.1f} agent "
+            f"steps per CPU second, {per_core:.1f} with a 10-game evaluation every {b['eval_every']:,} steps, "
+            f"{recipe['ratio_to_plain']:.2f}× a plain single-game fp32 DQN loop measured in the same run "
+            f"({plain['steps_per_cpu_s']:.1f}){same_text}. Issue 14's target, ≥ 110 per core: {verdict}."
+        )
 
     def anchor(self, key: str) -> str:
         a = ANCHORS[key]
@@ -882,12 +905,19 @@ def _machine(m: Any) -> str:
     return ", ".join(str(p) for p in parts if p) or "—"
 
 
+def short_commit(commit: Any) -> str:
+    """A commit as a reader sees it: 12 hex digits, with ``-dirty`` kept (cutting it would hide uncommitted code)."""
+    c = str(commit or "?")
+    return c[:12] + ("-dirty" if c.endswith("-dirty") else "")
+
+
 def _training(t: Any) -> str:
     """A sidecar's ``training`` (``seeklib.runs.training_provenance``) in a few words: runs, their summed training
     wall time, the commits and CPUs that trained them; ``—`` for a sidecar written before it was recorded."""
     if not isinstance(t, dict) or not t.get("runs"):
         return "—"
-    commits = ", ".join(f"`{c[:12]}`" if c != "unknown" else "commit not recorded" for c in t.get("commits", {}))
+    named = t.get("commits", {})
+    commits = ", ".join(f"`{short_commit(c)}`" if c != "unknown" else "commit not recorded" for c in named)
     cpus = ", ".join(t.get("cpus", {}))
     return f"{t['runs']} runs, {_hms(t.get('wall_time_s') or 0)} in all; {commits}; {cpus}"
 
@@ -895,7 +925,7 @@ def _training(t: Any) -> str:
 def _provenance(meta: dict) -> str:
     if not meta:
         return "no sidecar"
-    commit = str(meta.get("git_commit", "?"))[:12]
+    commit = short_commit(meta.get("git_commit"))
     return f"profile `{meta.get('profile', '?')}`, commit `{commit}`"
 
 
@@ -922,7 +952,7 @@ def render(
     ctx = ReportContext(source, image_base)
     names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "key_results",
                                           "provenance_table", "comparison_table", "target", "anchor",
-                                          "errata_table")}  # fmt: skip
+                                          "errata_table", "benchmark_d3qn")}  # fmt: skip
     text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES, repo=repo_base)
     ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
     return ctx.render
@@ -1076,8 +1106,8 @@ def write_readme(root: Path | None = None, committed: bool = False) -> Path:
 def committed_tree(root: Path):
     """A temporary copy of ``figures/`` and ``report/`` as committed at ``HEAD`` (what CI checks out)."""
     with tempfile.TemporaryDirectory(prefix="seeklib-head-") as tmp:
-        archive = subprocess.run(["git", "archive", "HEAD", "figures", "report", "README.md"], cwd=root,
-                                 capture_output=True)  # fmt: skip
+        archive = subprocess.run(["git", "archive", "HEAD", "figures", "report", "README.md", "benchmarks/results"],
+                                 cwd=root, capture_output=True)  # fmt: skip
         if archive.returncode != 0:  # a path not committed yet: take what there is
             archive = subprocess.run(["git", "archive", "HEAD", "report"], cwd=root, capture_output=True)
         if archive.returncode != 0:

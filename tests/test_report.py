@@ -60,10 +60,22 @@ def project(tmp_path, monkeypatch):
     return tmp_path
 
 
+BENCH_D3QN = {
+    "benchmark": "bench_d3qn", "date": "2026-12-18 02:50 UTC", "git_commit": "a" * 40, "cpu": "AMD EPYC",
+    "cpu_capability": "AVX2", "native_bf16": False, "threads": 1, "load_average": 2.5, "env": "PongNoFrameskip-v4",
+    "timed_steps": 4000, "num_envs": 8, "eval_cpu_s": 17.0, "eval_every": 50000, "update_ms": {"fp32": 70.0},
+    "plain": {"train_freq": 4, "steps_per_s_wall": 23.0, "steps_per_cpu_s": 35.0},
+    "seeklib": {"recipe": {"train_freq": 8, "steps_per_s_wall": 46.0, "steps_per_cpu_s": 70.0, "updates": 500,
+                           "ratio_to_plain": 2.0, "steps_per_cpu_s_with_eval": 68.5}},
+}  # fmt: skip
+
+
 def full(project: Path) -> Path:
     fig = project / "figures"
     for stem in report.REQUIRED_METRICS:
         write_lesson(fig, stem)
+    (project / "benchmarks" / "results").mkdir(parents=True, exist_ok=True)
+    (project / "benchmarks" / "results" / "bench_d3qn.json").write_text(json.dumps(BENCH_D3QN))
     report.write_readme(project)
     return fig
 
@@ -279,3 +291,19 @@ def test_the_project_readme_results_block_is_generated_and_checked(project):
     assert (
         "Still training, so their numbers are partial" in readme.read_text() and "`05_d3qn_atari`" in readme.read_text()
     )
+
+
+def test_the_report_states_the_d3qn_loop_speed_from_the_benchmarks_file(project):
+    full(project)
+    text = (project / "report" / "README.md").read_text()
+    assert "makes 70.0 agent steps per CPU second" in text
+    (project / "benchmarks" / "results" / "bench_d3qn.json").unlink()
+    report.write_readme(project)
+    no_file = (project / "report" / "README.md").read_text()
+    assert "**Speed on a CPU core.** *not yet measured*" in no_file  # no benchmark file: said, not a failure
+    assert report.check(project)[0] == []
+    full(project)
+    text = (project / "report" / "README.md").read_text()
+    assert "makes 70.0 agent steps per CPU second, 68.5 with a 10-game evaluation every 50,000 steps" in text
+    assert "2.00× a plain single-game fp32 DQN loop measured in the same run (35.0)" in text
+    assert "Issue 14's target, ≥ 110 per core: **not met**." in text
