@@ -746,6 +746,8 @@ class ReportContext:
         same = b["seeklib"].get("plain_ratio")
         per_core = recipe["steps_per_cpu_s_with_eval"]
         verdict = "met" if per_core >= 110 else "**not met**"
+        if not b["native_bf16"]:  # the issue sets its target for native bf16 and asks only the rate elsewhere
+            verdict += f" (the target is set for a CPU with native bf16, AMX; this one has none: {per_core:.1f})"
         same_text = (f"; at the plain loop's replay ratio (one update per 4 steps) it makes "
                      f"{same['steps_per_cpu_s']:.1f}, {same['ratio_to_plain']:.2f}×" if same else "")  # fmt: skip
         return (

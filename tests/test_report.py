@@ -306,4 +306,4 @@ def test_the_report_states_the_d3qn_loop_speed_from_the_benchmarks_file(project)
     text = (project / "report" / "README.md").read_text()
     assert "makes 70.0 agent steps per CPU second, 68.5 with a 10-game evaluation every 50,000 steps" in text
     assert "2.00× a plain single-game fp32 DQN loop measured in the same run (35.0)" in text
-    assert "Issue 14's target, ≥ 110 per core: **not met**." in text
+    assert "Issue 14's target, ≥ 110 per core: **not met** (the target is set for a CPU with native bf16" in text
