@@ -155,14 +155,21 @@ def savefig(
     notebook kernel the saved PNG is also displayed inline (``show_inline``), so every executed copy of a
     lesson, and the book built from them, holds its figures; plain scripts and tests only write the file.
     """
-    out = figures_dir(profile)
-    png = out / f"{name}.png"
-    tmp = out / f".{name}.tmp.png"
-    fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
-    tmp.replace(png)
-    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
+    png = _publish(name, ".png", lambda tmp: fig.savefig(tmp, dpi=dpi, bbox_inches="tight"), notebook=notebook,
+                   profile=profile, seeds=seeds, metrics=metrics, started=started)  # fmt: skip
     show_inline(fig, png)
     return SavedFigure(png)
+
+
+def _publish(name: str, suffix: str, write, *, notebook: str, profile: str, seeds, metrics, started) -> Path:
+    """``write(tmp)`` a file, rename it to ``<figures_dir>/<name><suffix>`` (a crash never leaves half a file), and
+    write its sidecar ``<name>.json``; returns the file's path."""
+    out = figures_dir(profile)
+    dst, tmp = out / f"{name}{suffix}", out / f".{name}.tmp{suffix}"
+    write(tmp)
+    tmp.replace(dst)
+    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
+    return dst
 
 
 def write_results(
@@ -197,13 +204,12 @@ def save_gif(
 
     if not len(frames):
         raise ValueError(f"save_gif({name!r}): no frames to write")
-    out = figures_dir(profile)
-    gif = out / f"{name}.gif"
-    tmp = out / f".{name}.tmp.gif"
-    imageio.mimsave(tmp, [np.asarray(f) for f in frames], duration=1.0 / fps, loop=0)
-    tmp.replace(gif)
-    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
-    return SavedFile(gif)
+
+    def write(tmp: Path) -> None:
+        imageio.mimsave(tmp, [np.asarray(f) for f in frames], duration=1.0 / fps, loop=0)
+
+    return SavedFile(_publish(name, ".gif", write, notebook=notebook, profile=profile, seeds=seeds, metrics=metrics,
+                              started=started))  # fmt: skip
 
 
 def save_policy(
@@ -226,10 +232,5 @@ def save_policy(
     src = Path(checkpoint)
     if not src.is_file():
         raise FileNotFoundError(f"save_policy({name!r}): no checkpoint at {src}")
-    out = figures_dir(profile)
-    dst = out / f"{name}.pt"
-    tmp = out / f".{name}.tmp.pt"
-    shutil.copyfile(src, tmp)
-    tmp.replace(dst)
-    _write_json(out / f"{name}.json", _sidecar(notebook, profile, seeds, metrics or {}, started))
-    return SavedFile(dst)
+    return SavedFile(_publish(name, ".pt", lambda tmp: shutil.copyfile(src, tmp), notebook=notebook, profile=profile,
+                              seeds=seeds, metrics=metrics, started=started))  # fmt: skip
