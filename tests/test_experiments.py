@@ -82,3 +82,6 @@ def test_lesson_04_runs_through_the_executor_match_the_serial_path(tmp_path):
     again = ss.run_variants(pooled_calls)  # finished: nothing goes to an executor, nothing is retrained
     assert [(Path(r["run_dir"]) / "train_time.json").read_text() for r in again] == timing
     assert [r["heldout"] for r in again] == [r["heldout"] for r in pooled]
+    lesson.run(calls)  # finished: loaded; the lesson keeps each run directory its numbers rest on, once
+    lesson.run(calls[:1])
+    assert lesson.used == [Path(r["run_dir"]) for r in serial]
