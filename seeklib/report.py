@@ -498,8 +498,9 @@ class Render:
 class ReportContext:
     """The functions the template calls; each records what it used and what was missing."""
 
-    def __init__(self, source: Path, image_base: str):
+    def __init__(self, source: Path, image_base: str, root: Path | None = None):
         self.source = Path(source)
+        self.root = Path(root) if root is not None else self.source.parent  # the project: benchmarks/results/
         self.image_base = image_base.rstrip("/") + "/" if image_base else ""
         self.render = Render()
         self._results: dict[str, dict | None] = {}
@@ -738,10 +739,10 @@ class ReportContext:
     def benchmark_d3qn(self) -> str:
         """The D3QN loop's speed, in words, from ``benchmarks/results/bench_d3qn.json`` (``bench_d3qn.py --json``):
         the report recipe beside a plain fp32 DQN loop measured in the same run, and issue 14's target of 110."""
-        path = self.source.parent / "benchmarks" / "results" / "bench_d3qn.json"
+        path = self.root / "benchmarks" / "results" / "bench_d3qn.json"
         b = read_json(path)
         if b is None:
-            return f"{MISSING} (`python benchmarks/bench_d3qn.py --json {path.relative_to(self.source.parent)}`)"
+            return f"{MISSING} (`python benchmarks/bench_d3qn.py --json {path.relative_to(self.root)}`)"
         recipe, plain = b["seeklib"]["recipe"], b["plain"]
         same = b["seeklib"].get("plain_ratio")
         per_core = recipe["steps_per_cpu_s_with_eval"]
@@ -951,7 +952,7 @@ def render(
         comment_end_string="##}",
         autoescape=False,
     )
-    ctx = ReportContext(source, image_base)
+    ctx = ReportContext(source, image_base, root)
     names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "key_results",
                                           "provenance_table", "comparison_table", "target", "anchor",
                                           "errata_table", "benchmark_d3qn")}  # fmt: skip
