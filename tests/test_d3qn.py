@@ -314,3 +314,24 @@ def test_every_profile_names_only_ablation_variants_that_exist():
             unknown = [v for v in ab["variants"] if v not in xp.ABLATIONS]
             assert not unknown, f"{profile}/{game}: unknown ablation variants {unknown}"
         xp.ablation_specs(b)
+
+
+def test_first_step_reaching_and_eval_table_read_eval_csv(tmp_path):
+    """A seed's first evaluation at a score, and its last one before a step, on hand-written ``eval.csv`` files."""
+    from seeklib.experiments import atari as xp
+
+    rows = {
+        "Pong__seed0": [(50, -21.0), (100, 0.0), (150, -3.0), (200, 18.5)],
+        "Pong__seed1": [(50, -20.0), (100, -5.0)],
+    }
+    for name, evals in rows.items():
+        (tmp_path / name).mkdir()
+        text = "step,eval_return_mean,eval_return_std,eval_length_mean\n" + "".join(f"{s},{r},0,1\n" for s, r in evals)
+        (tmp_path / name / "eval.csv").write_text(text)
+    (tmp_path / "Pong__seed2").mkdir()  # no evaluation yet: left out
+    dirs = sorted(tmp_path.iterdir())
+    assert xp.first_step_reaching(dirs, 0.0) == {"Pong__seed0": 100, "Pong__seed1": None}
+    assert xp.first_step_reaching(dirs, 18.0) == {"Pong__seed0": 200, "Pong__seed1": None}
+    table = xp.eval_table(dirs, at_step=150)
+    assert table[["seed", "step", "score"]].values.tolist() == [[0, 150, -3.0], [1, 100, -5.0]]
+    assert set(xp.CLEANRL_MILESTONES) == set(xp.PUBLISHED)

@@ -36,6 +36,14 @@ PUBLISHED = {
     ],
 }
 
+# When CleanRL's dqn_atari.py (one env, 1-step target) first reaches a score: (score, agent step). From its
+# published curves (NOTES: "What is published about learning Pong fast"); lesson 05 compares each seed's own
+# first step at that score with them, which says how fast a seed learned where a final score alone cannot.
+CLEANRL_MILESTONES = {
+    "PongNoFrameskip-v4": [(0.0, 2_000_000), (18.0, 3_200_000)],
+    "BreakoutNoFrameskip-v4": [(30.0, 1_100_000), (100.0, 2_000_000)],
+}
+
 
 def main_specs(budget: dict) -> list[RunSpec]:
     """One ``RunSpec`` per game and seed of ``budget["games"]`` / ``["seeds"]`` (the lesson's main runs)."""
@@ -79,6 +87,23 @@ def eval_table(run_dirs: list[Path], at_step: int | None = None) -> pd.DataFrame
             {"run": Path(d).name, "seed": seed, "step": int(last["step"]), "score": float(last["eval_return_mean"])}
         )
     return pd.DataFrame(rows, columns=["run", "seed", "step", "score"])
+
+
+def first_step_reaching(run_dirs: list[Path], score: float) -> dict[str, int | None]:
+    """Run name -> the first evaluated agent step whose mean score is ``>= score`` (``None``: not reached yet).
+
+    Runs with no ``eval.csv`` are left out. One evaluation is 10 games, so a single lucky evaluation counts: this
+    measures when a seed first played that well, not that it stayed there.
+    """
+    firsts: dict[str, int | None] = {}
+    for d in run_dirs:
+        path = Path(d) / "eval.csv"
+        if not path.exists() or not path.stat().st_size:
+            continue
+        ev = pd.read_csv(path).dropna(subset=["eval_return_mean"])
+        hit = ev[ev["eval_return_mean"] >= score]
+        firsts[Path(d).name] = int(hit["step"].iloc[0]) if len(hit) else None
+    return firsts
 
 
 class UniformRandomPlayer:
