@@ -235,8 +235,8 @@ READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
         "image_steps_per_s": ("training speed, camera observations (steps/s)", "num"),
     },
     "05_d3qn_atari": {
-        "pong_eval_return": ("Pong: evaluation score", "return"),
-        "breakout_eval_return": ("Breakout: evaluation score", "return"),
+        "pong_eval_return": ("Pong: evaluation score, mean over the seeds that reached the budget", "return"),
+        "breakout_eval_return": ("Breakout: evaluation score, mean over the seeds that reached the budget", "return"),
         "frames": ("frames trained", "int"),
         "budget_frames": ("frames budgeted", "int"),
         "complete": ("run reached its budget", "yes_no"),
@@ -761,6 +761,26 @@ class ReportContext:
             f"({plain['steps_per_cpu_s']:.1f}){same_text}. Issue 14's target, ≥ 110 per core: {verdict}."
         )
 
+    def atari_seeds(self, game: str) -> str:
+        """``", the mean over ..."``: which seeds lesson 05's headline score of ``game`` is a mean over, each seed's
+        score, the 95 % bootstrap interval over them, and the seeds still short of the budget (their last
+        evaluation and its step). Empty where the results file has no per-seed scores (the headline says it)."""
+        metrics = (self.results("05") or {}).get("metrics") or {}
+        g = (metrics.get("games") or {}).get(game) or {}
+        scores, steps = g.get("eval_return_per_seed") or {}, g.get("eval_step_per_seed") or {}
+        if not scores:
+            return ""
+        budget = ((metrics.get("budget_frames") or {}).get(game) or 0) // 4
+        done = [s for s in scores if steps.get(s, 0) >= budget] or list(scores)  # none done: the mean is over all
+        per_seed = ", ".join(f"seed {s}: {scores[s]:+.1f}" for s in done)
+        lo, hi = g.get("eval_return_ci95") or (None, None)
+        spread = (f"95 % bootstrap interval over seeds [{lo:+.1f}, {hi:+.1f}]" if len(done) > 1 and is_number(lo)
+                  else "one seed, so no interval")  # fmt: skip
+        training = [f"seed {s} ({scores[s]:+.1f} at {steps.get(s, 0):,} agent steps)" for s in scores if s not in done]
+        return f", the mean over {len(done)} seed{'s' if len(done) > 1 else ''} ({per_seed}; {spread})" + (
+            f"; still training: {', '.join(training)}" if training else ""
+        )
+
     def anchor(self, key: str) -> str:
         a = ANCHORS[key]
         return f"{a['value']} at {a['budget']} ({a['source']})"
@@ -955,7 +975,7 @@ def render(
     ctx = ReportContext(source, image_base, root)
     names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "key_results",
                                           "provenance_table", "comparison_table", "target", "anchor",
-                                          "errata_table", "benchmark_d3qn")}  # fmt: skip
+                                          "errata_table", "benchmark_d3qn", "atari_seeds")}  # fmt: skip
     text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES, repo=repo_base)
     ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
     return ctx.render

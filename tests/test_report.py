@@ -307,3 +307,26 @@ def test_the_report_states_the_d3qn_loop_speed_from_the_benchmarks_file(project)
     assert "makes 70.0 agent steps per CPU second, 68.5 with a 10-game evaluation every 50,000 steps" in text
     assert "2.00× a plain single-game fp32 DQN loop measured in the same run (35.0)" in text
     assert "Issue 14's target, ≥ 110 per core: **not met** (the target is set for a CPU with native bf16" in text
+
+
+def test_the_report_says_which_seeds_an_atari_score_is_a_mean_over(project):
+    """Lesson 05's headline is over the seeds that reached the budget; the report names them, gives the interval
+    only where there are two or more, and lists the seeds still training with their last evaluation."""
+    fig = full(project)
+    side = json.loads((fig / "05_d3qn_atari.json").read_text())
+    budget = {"PongNoFrameskip-v4": 4_000_000, "BreakoutNoFrameskip-v4": 4_000_000}
+    side["metrics"].update(budget_frames=budget, games={
+        "PongNoFrameskip-v4": {"eval_return_per_seed": {"0": -0.3, "1": 19.6}, "eval_return_ci95": [-0.3, -0.3],
+                               "eval_step_per_seed": {"0": 1_000_000, "1": 800_000}},
+        "BreakoutNoFrameskip-v4": {"eval_return_per_seed": {"0": 40.4, "1": 50.3}, "eval_return_ci95": [40.4, 50.3],
+                                   "eval_step_per_seed": {"0": 1_000_000, "1": 1_000_000}},
+    })  # fmt: skip
+    (fig / "05_d3qn_atari.json").write_text(json.dumps(side))
+    report.write_readme(project)
+    text = " ".join((project / "report" / "README.md").read_text().split())
+    assert ("the mean over 1 seed (seed 0: -0.3; one seed, so no interval); still training: seed 1 (+19.6 at "
+            "800,000 agent steps)") in text  # fmt: skip
+    assert (
+        "the mean over 2 seeds (seed 0: +40.4, seed 1: +50.3; 95 % bootstrap interval over seeds [+40.4, +50.3])"
+        in text
+    )
