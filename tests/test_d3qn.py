@@ -335,3 +335,24 @@ def test_first_step_reaching_and_eval_table_read_eval_csv(tmp_path):
     table = xp.eval_table(dirs, at_step=150)
     assert table[["seed", "step", "score"]].values.tolist() == [[0, 150, -3.0], [1, 100, -5.0]]
     assert set(xp.CLEANRL_MILESTONES) == set(xp.PUBLISHED)
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("short", ["pong", "breakout"])
+def test_committed_atari_policy_reloads_and_scores_what_its_sidecar_says(short):
+    """``figures/05_<game>_policy.pt`` (lesson 05's kept agent, written by the report run) loads with
+    ``seeklib.load_agent`` and, on the same 10 games (reset seed and epsilon of its sidecar), scores within 2
+    points of the score its sidecar records."""
+    from pathlib import Path
+
+    import seeklib
+    from seeklib.train_atari import evaluate_atari
+
+    fig = Path(__file__).resolve().parent.parent / "figures"
+    if not (fig / f"05_{short}_policy.pt").exists():
+        pytest.skip(f"no committed 05_{short}_policy yet (lesson 05's report runs are not all finished)")
+    meta = json.loads((fig / f"05_{short}_policy.json").read_text())["metrics"]
+    agent = seeklib.load_agent(fig / f"05_{short}_policy.pt", device="cpu")
+    game = meta["run"].split("__")[0]
+    score = evaluate_atari(agent, game, meta["episodes"], seed=meta["eval_seed"], epsilon=meta["eval_epsilon"])
+    assert abs(score["eval_return_mean"] - meta["rescore"]["eval_return_mean"]) <= 2.0
