@@ -356,3 +356,24 @@ def test_committed_atari_policy_reloads_and_scores_what_its_sidecar_says(short):
     game = meta["run"].split("__")[0]
     score = evaluate_atari(agent, game, meta["episodes"], seed=meta["eval_seed"], epsilon=meta["eval_epsilon"])
     assert abs(score["eval_return_mean"] - meta["rescore"]["eval_return_mean"]) <= 2.0
+
+
+def test_policy_checkpoint_is_fp16_and_reloads_as_an_fp32_agent_that_acts_the_same(tmp_path):
+    """The slim checkpoint lesson 05 keeps: the online net in fp16, half the bytes; reloaded, an fp32 agent whose
+    Q-values match the original to fp16 precision and whose greedy actions on a batch are the same."""
+    from seeklib.agents import load_agent
+    from seeklib.checkpoint import save_checkpoint
+
+    cfg = D3QNConfig(buffer_size=2_000, num_envs=1)
+    agent = D3QNAgent(OBS, gym.spaces.Discrete(6), cfg, device="cpu", seed=3)
+    payload = agent.policy_checkpoint()
+    assert all(v.dtype == torch.float16 for v in payload["state"]["q"].values() if v.is_floating_point())
+    save_checkpoint(tmp_path / "policy.pt", payload)
+    clone = load_agent(tmp_path / "policy.pt", device="cpu")
+    assert all(p.dtype == torch.float32 for p in clone.q.parameters()) and clone.seed == 3
+    obs = np.random.default_rng(0).integers(0, 256, (16, 4, 84, 84), dtype=np.uint8)
+    with torch.no_grad():
+        x = torch.as_tensor(obs)
+        q, q_clone = agent.q(x), clone.q(x)
+    assert torch.allclose(q, q_clone, rtol=1e-2, atol=1e-3)
+    np.testing.assert_array_equal(agent.act_batch(obs, explore=False), clone.act_batch(obs, explore=False))
