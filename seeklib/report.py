@@ -717,6 +717,8 @@ class ReportContext:
             anchor = ANCHORS[anchor_key] if anchor_key else {"value": "—", "source": "", "budget": "—"}
             source = f" ({anchor['source']})" if anchor["source"] else ""
             ours, target = self.metric(lesson, name), self.target(lesson, name)
+            if lesson == "05" and ours != MISSING:  # Atari's headline is over the seeds that reached the budget
+                ours += self._atari_seed_count(task)
             out.append(
                 f"| {task} | {method} | {ours} | {budget} | {target} | "
                 f"{seed['value']} | {seed['budget']} | {anchor['value']}{source} | {anchor['budget']} |"
@@ -760,6 +762,14 @@ class ReportContext:
             f"{recipe['ratio_to_plain']:.2f}× a plain single-game fp32 DQN loop measured in the same run "
             f"({plain['steps_per_cpu_s']:.1f}){same_text}. Issue 14's target, ≥ 110 per core: {verdict}."
         )
+
+    def _atari_seed_count(self, game: str) -> str:
+        """``" (1 of 3 seeds)"``: how many seeds lesson 05's headline for ``game`` is a mean over; empty if unknown."""
+        metrics = (self.results("05") or {}).get("metrics") or {}
+        steps = ((metrics.get("games") or {}).get(game) or {}).get("eval_step_per_seed") or {}
+        budget = ((metrics.get("budget_frames") or {}).get(game) or 0) // 4
+        done = sum(step >= budget for step in steps.values()) or len(steps)
+        return f" ({done} of {len(metrics.get('seeds') or steps)} seeds)" if steps else ""
 
     def atari_seeds(self, game: str) -> str:
         """``", the mean over ..."``: which seeds lesson 05's headline score of ``game`` is a mean over, each seed's

@@ -315,7 +315,7 @@ def test_the_report_says_which_seeds_an_atari_score_is_a_mean_over(project):
     fig = full(project)
     side = json.loads((fig / "05_d3qn_atari.json").read_text())
     budget = {"PongNoFrameskip-v4": 4_000_000, "BreakoutNoFrameskip-v4": 4_000_000}
-    side["metrics"].update(budget_frames=budget, games={
+    side["metrics"].update(seeds=[0, 1, 2], budget_frames=budget, games={
         "PongNoFrameskip-v4": {"eval_return_per_seed": {"0": -0.3, "1": 19.6}, "eval_return_ci95": [-0.3, -0.3],
                                "eval_step_per_seed": {"0": 1_000_000, "1": 800_000}},
         "BreakoutNoFrameskip-v4": {"eval_return_per_seed": {"0": 40.4, "1": 50.3}, "eval_return_ci95": [40.4, 50.3],
@@ -330,3 +330,4 @@ def test_the_report_says_which_seeds_an_atari_score_is_a_mean_over(project):
         "the mean over 2 seeds (seed 0: +40.4, seed 1: +50.3; 95 % bootstrap interval over seeds [+40.4, +50.3])"
         in text
     )
+    assert "| PongNoFrameskip-v4 | D3QN | 123.4 (1 of 3 seeds) |" in text  # the comparison table says it too
