@@ -763,30 +763,34 @@ class ReportContext:
             f"({plain['steps_per_cpu_s']:.1f}){same_text}. Issue 14's target, ≥ 110 per core: {verdict}."
         )
 
+    def _atari_game(self, game: str) -> tuple[dict, list[str], int]:
+        """Lesson 05's results for ``game``, the seeds its headline is a mean over (those that reached the budget;
+        all of them while none has) and how many seeds the profile budgets."""
+        metrics = (self.results("05") or {}).get("metrics") or {}
+        g = (metrics.get("games") or {}).get(game) or {}
+        steps = g.get("eval_step_per_seed") or {}
+        budget = ((metrics.get("budget_frames") or {}).get(game) or 0) // 4
+        done = [s for s in steps if steps[s] >= budget] or list(steps)
+        return g, done, len(metrics.get("seeds") or steps)
+
     def _atari_seed_count(self, game: str) -> str:
         """``" (1 of 3 seeds)"``: how many seeds lesson 05's headline for ``game`` is a mean over; empty if unknown."""
-        metrics = (self.results("05") or {}).get("metrics") or {}
-        steps = ((metrics.get("games") or {}).get(game) or {}).get("eval_step_per_seed") or {}
-        budget = ((metrics.get("budget_frames") or {}).get(game) or 0) // 4
-        done = sum(step >= budget for step in steps.values()) or len(steps)
-        return f" ({done} of {len(metrics.get('seeds') or steps)} seeds)" if steps else ""
+        _, done, budgeted = self._atari_game(game)
+        return f" ({len(done)} of {budgeted} seeds)" if done else ""
 
     def atari_seeds(self, game: str) -> str:
         """``", the mean over ..."``: which seeds lesson 05's headline score of ``game`` is a mean over, each seed's
         score, the 95 % bootstrap interval over them, and the seeds still short of the budget (their last
         evaluation and its step). Empty where the results file has no per-seed scores (the headline says it)."""
-        metrics = (self.results("05") or {}).get("metrics") or {}
-        g = (metrics.get("games") or {}).get(game) or {}
+        g, done, _ = self._atari_game(game)
         scores, steps = g.get("eval_return_per_seed") or {}, g.get("eval_step_per_seed") or {}
-        if not scores:
+        if not scores or not done:
             return ""
-        budget = ((metrics.get("budget_frames") or {}).get(game) or 0) // 4
-        done = [s for s in scores if steps.get(s, 0) >= budget] or list(scores)  # none done: the mean is over all
         per_seed = ", ".join(f"seed {s}: {scores[s]:+.1f}" for s in done)
         lo, hi = g.get("eval_return_ci95") or (None, None)
         spread = (f"95 % bootstrap interval over seeds [{lo:+.1f}, {hi:+.1f}]" if len(done) > 1 and is_number(lo)
                   else "one seed, so no interval")  # fmt: skip
-        training = [f"seed {s} ({scores[s]:+.1f} at {steps.get(s, 0):,} agent steps)" for s in scores if s not in done]
+        training = [f"seed {s} ({scores[s]:+.1f} at {steps[s]:,} agent steps)" for s in scores if s not in done]
         return f", the mean over {len(done)} seed{'s' if len(done) > 1 else ''} ({per_seed}; {spread})" + (
             f"; still training: {', '.join(training)}" if training else ""
         )
