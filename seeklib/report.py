@@ -124,8 +124,10 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
     "05_d3qn_atari": {
         "05_d3qn_atari_frames": "One state of Breakout: a stack of four 84×84 frames",
         "05_d3qn_atari_epsilon": "Exploration schedules: the seed's learning mode and a modern one",
-        "05_d3qn_atari_curves": "D3QN on Pong and Breakout: training return and evaluation score",
+        "05_d3qn_atari_curves": "D3QN on Pong and Breakout: evaluation score over training, each seed thin and "
+        "their mean thick, with random play and published scores",
         "05_d3qn_atari_play": "The trained agent playing",
+        "05_d3qn_atari_ablation": "The Pong ablation: one ingredient off at a time, at the ablation budget, over seeds",
     },
     "04_reward_shaping": {
         "04_fig5_eq16_episode_return": "Reward vs training iterations, reward eq. 16 (the seed's figure 5)",
