@@ -6,6 +6,7 @@ import json
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 
@@ -334,6 +335,7 @@ def test_first_step_reaching_and_eval_table_read_eval_csv(tmp_path):
     assert xp.first_step_reaching(dirs, 18.0) == {"Pong__seed0": 200, "Pong__seed1": None}
     table = xp.eval_table(dirs, at_step=150)
     assert table[["seed", "step", "score"]].values.tolist() == [[0, 150, -3.0], [1, 100, -5.0]]
+    assert table["mean_score"].tolist() == [-8.0, -12.5]  # (-21 + 0 - 3) / 3 and (-20 - 5) / 2
     assert set(xp.CLEANRL_MILESTONES) == set(xp.PUBLISHED)
 
 
@@ -377,3 +379,32 @@ def test_policy_checkpoint_is_fp16_and_reloads_as_an_fp32_agent_that_acts_the_sa
         q, q_clone = agent.q(x), clone.q(x)
     assert torch.allclose(q, q_clone, rtol=1e-2, atol=1e-3)
     np.testing.assert_array_equal(agent.act_batch(obs, explore=False), clone.act_batch(obs, explore=False))
+
+
+def test_ablation_table_and_verdicts_on_hand_written_tables():
+    """Row 0 is the reference; a variant whose intervals lie apart from it is called worse, one whose intervals
+    overlap is 'not shown beyond noise', and one with a seed short of the budget gets no verdict."""
+    from seeklib.experiments import atari as xp
+
+    def table(scores, means, step=400):
+        return pd.DataFrame({"run": [f"r{i}" for i in range(len(scores))], "seed": list(range(len(scores))),
+                             "step": [step] * len(scores), "score": scores, "mean_score": means})  # fmt: skip
+
+    tables = {
+        "d3qn": table([0.0, 10.0], [-10.0, -4.0]),
+        "no_per": table([-21.0, -21.0], [-21.0, -21.0]),
+        "no_double": table([2.0, 6.0], [-8.0, -6.0]),
+        "seed_eps": table([-20.0, -19.0], [-20.0, -20.0], step=200),
+    }
+    df = xp.ablation_table(tables)
+    assert df["variant"].tolist() == list(tables)
+    assert df.loc[0, ["score", "low", "high", "mean"]].tolist() == [5.0, 0.0, 10.0, -7.0]
+    assert df.loc[3, "at_step"] == 200 and df.loc[1, "per_seed_mean"] == [-21.0, -21.0]
+    lines = xp.ablation_verdicts(df, steps=400)
+    assert lines[0] == ("no_per (2 seeds): final score -21.0 against +5.0 (worse, intervals apart); "
+                        "mean over evaluations -21.0 against -7.0 (worse, intervals apart)")  # fmt: skip
+    assert lines[1].count("not shown beyond noise") == 2
+    assert lines[2].startswith("seed_eps: still training") and "200 of 400" in lines[2]
+    import matplotlib.pyplot as plt
+
+    plt.close(xp.ablation_figure(df, steps=400))

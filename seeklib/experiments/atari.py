@@ -67,9 +67,13 @@ def ablation_specs(budget: dict) -> list[RunSpec]:
 
 
 def eval_table(run_dirs: list[Path], at_step: int | None = None) -> pd.DataFrame:
-    """One row per run: ``run``, ``seed``, ``step`` and ``score`` of its last evaluation at or before ``at_step``.
+    """One row per run: ``run``, ``seed``, ``step`` and ``score`` of its last evaluation at or before ``at_step``,
+    and ``mean_score``, the mean of all its evaluations up to there.
 
     A run with no evaluation yet is left out. ``score`` is the mean real game score over the evaluation's games.
+    ``mean_score`` is the area under the learning curve divided by its length (evaluations are evenly spaced):
+    it says how early a run learned, where ``score`` says only where it ended, and it rests on every evaluation
+    rather than on the last 10 games.
     """
     rows = []
     for d in run_dirs:
@@ -83,10 +87,11 @@ def eval_table(run_dirs: list[Path], at_step: int | None = None) -> pd.DataFrame
             continue
         last = ev.iloc[-1]
         seed = int(str(Path(d).name).rsplit("seed", 1)[-1]) if "seed" in Path(d).name else -1
+        score, mean_score = float(last["eval_return_mean"]), float(ev["eval_return_mean"].mean())
         rows.append(
-            {"run": Path(d).name, "seed": seed, "step": int(last["step"]), "score": float(last["eval_return_mean"])}
+            {"run": Path(d).name, "seed": seed, "step": int(last["step"]), "score": score, "mean_score": mean_score}
         )
-    return pd.DataFrame(rows, columns=["run", "seed", "step", "score"])
+    return pd.DataFrame(rows, columns=["run", "seed", "step", "score", "mean_score"])
 
 
 def first_step_reaching(run_dirs: list[Path], score: float) -> dict[str, int | None]:
@@ -126,3 +131,91 @@ def random_score(env_id: str, episodes: int = 10, max_steps: int = 27_000, seed:
     n_actions = int(env.action_space.n)
     env.close()
     return evaluate_atari(UniformRandomPlayer(n_actions, seed), env_id, episodes, seed=seed, max_steps=max_steps)
+
+
+# The two measures of the ablation: (eval_table column, ablation_table keys of the mean and its interval, name).
+ABLATION_MEASURES = (
+    ("score", "score", "low", "high", "final score"),
+    ("mean_score", "mean", "mean_low", "mean_high", "mean over evaluations"),
+)
+
+
+def ablation_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """One row per variant of ``{variant: eval_table(...)}`` (the full recipe first): over its seeds, the final
+    score (``score``, ``low``, ``high``: mean and 95 % bootstrap interval) and the mean over evaluations
+    (``mean``, ``mean_low``, ``mean_high``), each seed's values (``per_seed``, ``per_seed_mean``), and
+    ``at_step``, the step the least advanced seed was evaluated at (below the budget: still training)."""
+    from seeklib.stats import seed_interval
+
+    rows = []
+    for variant, table in tables.items():
+        row: dict[str, Any] = {"variant": variant, "seeds": len(table)}
+        for column, key, low, high, _ in ABLATION_MEASURES:
+            row[key], row[low], row[high] = seed_interval(table[column].tolist())
+        row["per_seed"] = table["score"].round(1).tolist()
+        row["per_seed_mean"] = table["mean_score"].round(1).tolist()
+        row["at_step"] = int(table["step"].min()) if len(table) else None
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def ablation_verdicts(table: pd.DataFrame, steps: int) -> list[str]:
+    """A sentence per variant of ``ablation_table`` (row 0 is the reference): its final score and its mean over
+    evaluations against the reference's, and whether the 95 % intervals over seeds overlap (then the difference
+    is not shown beyond noise). A variant whose seeds are not all at ``steps`` yet is reported as still training."""
+    from seeklib.stats import intervals_overlap
+
+    ref = table.iloc[0]
+    lines = []
+    for _, r in table.iloc[1:].iterrows():
+        if not r["seeds"] or not ref["seeds"]:
+            lines.append(f"{r['variant']}: not trained yet in this profile")
+            continue
+        if r["at_step"] < steps:
+            lines.append(f"{r['variant']}: still training (its least advanced seed was last evaluated at "
+                         f"{r['at_step']:,} of {steps:,} steps: {r['per_seed']}); no verdict yet")  # fmt: skip
+            continue
+        parts = []
+        for _, key, low, high, what in ABLATION_MEASURES:
+            if intervals_overlap((r[low], r[high]), (ref[low], ref[high])):
+                how = "intervals overlap: not shown beyond noise"
+            else:
+                how = "worse, intervals apart" if r[key] < ref[key] else "better, intervals apart"
+            parts.append(f"{what} {r[key]:+.1f} against {ref[key]:+.1f} ({how})")
+        lines.append(f"{r['variant']} ({r['seeds']} seed{'' if r['seeds'] == 1 else 's'}): " + "; ".join(parts))
+    return lines
+
+
+def ablation_figure(table: pd.DataFrame, steps: int, game: str = "Pong"):
+    """Two panels of horizontal bars, one row per variant: the final score at ``steps`` and the mean over the
+    evaluations up to it, each the mean over seeds with its 95 % bootstrap interval, a dot per seed and its value
+    (marked "training" while a seed is short of ``steps``)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 0.45 * len(table) + 1.6), sharey=True)
+    y = np.arange(len(table))
+    colors = ["C0"] + ["C1"] * (len(table) - 1)
+    titles = [f"final score at {steps // 1000}k agent steps", f"mean over evaluations up to {steps // 1000}k"]
+    for ax, (_, key, low, high, _), per_seed, title in zip(
+        axes, ABLATION_MEASURES, ["per_seed", "per_seed_mean"], titles
+    ):
+        value = table[key].to_numpy(float)
+        ax.barh(y, np.nan_to_num(value, nan=0.0) + 21, left=-21, color=colors)  # bars grow from Pong's floor, -21
+        err = np.vstack([value - table[low].to_numpy(float), table[high].to_numpy(float) - value]).clip(0)
+        ax.errorbar(value, y, xerr=np.nan_to_num(err), fmt="none", color="k", capsize=3)
+        for yi, per in zip(y, table[per_seed]):
+            ax.plot(per, [yi] * len(per), "k.", ms=5)
+        for yi, v, hi, per, at in zip(y, value, table[high], table[per_seed], table["at_step"]):
+            label = f"{v:+.1f}" if np.isfinite(v) else "n/a"
+            if at is not None and at < steps:
+                label += f" (at {at // 1000}k: training)"
+            right = np.nanmax([hi, *per, -21.0])  # the label goes right of the whisker and the dots
+            ax.annotate(label, (right, yi), xytext=(4, 0), textcoords="offset points", va="center", fontsize=8)
+        ax.set_xlim(-21, 21)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel(f"{game} score (bars: mean over seeds; whiskers: 95 % interval; dots: seeds)", fontsize=8)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0].set_yticks(y, table["variant"])
+    axes[0].invert_yaxis()
+    fig.tight_layout()
+    return fig
