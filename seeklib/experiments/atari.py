@@ -156,7 +156,10 @@ def ablation_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
         row["per_seed_mean"] = table["mean_score"].round(1).tolist()
         row["at_step"] = int(table["step"].min()) if len(table) else None
         rows.append(row)
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    if len(table):  # ints and None (an untrained variant), not the floats and NaN pandas would make of them
+        table["at_step"] = pd.Series([r["at_step"] for r in rows], dtype=object)
+    return table
 
 
 def ablation_verdicts(table: pd.DataFrame, steps: int) -> list[str]:
@@ -200,7 +203,7 @@ def ablation_figure(table: pd.DataFrame, steps: int, game: str = "Pong"):
         axes, ABLATION_MEASURES, ["per_seed", "per_seed_mean"], titles
     ):
         value = table[key].to_numpy(float)
-        ax.barh(y, np.nan_to_num(value, nan=0.0) + 21, left=-21, color=colors)  # bars grow from Pong's floor, -21
+        ax.barh(y, np.nan_to_num(value + 21, nan=0.0), left=-21, color=colors)  # from -21; none if untrained
         err = np.vstack([value - table[low].to_numpy(float), table[high].to_numpy(float) - value]).clip(0)
         ax.errorbar(value, y, xerr=np.nan_to_num(err), fmt="none", color="k", capsize=3)
         for yi, per in zip(y, table[per_seed]):
