@@ -1096,13 +1096,18 @@ RESULTS_END = "<!-- /results -->"
 
 def readme_results(figures: Path) -> str:
     """The project README's results at a glance: the report's comparison table, from the results files in
-    ``figures``, with the lessons whose runs are still training named (``complete`` false in their file)."""
+    ``figures``, with the lessons whose runs are still training named (``complete`` false in their file, or a
+    part of it: ``<part>_complete`` false, e.g. lesson 05's ``ablation_complete``)."""
     ctx = ReportContext(figures, "figures")
     training = []
     for stem in REQUIRED_METRICS:
-        done = ((ctx.results(stem) or {}).get("metrics") or {}).get("complete", True)
+        metrics = (ctx.results(stem) or {}).get("metrics") or {}
+        done = metrics.get("complete", True)
+        parts = [k.removesuffix("_complete") for k, v in metrics.items() if k.endswith("_complete") and v is False]
         if done is False or (isinstance(done, dict) and not all(done.values())):
             training.append(f"[`{stem}`](notebooks/{stem}.ipynb)")
+        elif parts:
+            training.append(f"[`{stem}`](notebooks/{stem}.ipynb) ({', '.join(parts)})")
     still = (f" Still training, so their numbers are partial (the report says how far each run got): "
              f"{', '.join(training)}." if training else "")  # fmt: skip
     return "\n".join([

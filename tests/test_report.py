@@ -291,6 +291,11 @@ def test_the_project_readme_results_block_is_generated_and_checked(project):
     assert (
         "Still training, so their numbers are partial" in readme.read_text() and "`05_d3qn_atari`" in readme.read_text()
     )
+    # the headline complete but a part still training (lesson 05's ablation): named with that part
+    results["metrics"].update(complete=True, ablation_complete=False)
+    (fig / "05_d3qn_atari.json").write_text(json.dumps(results))
+    report.write_readme(project)
+    assert "[`05_d3qn_atari`](notebooks/05_d3qn_atari.ipynb) (ablation)." in readme.read_text()
 
 
 def test_the_report_states_the_d3qn_loop_speed_from_the_benchmarks_file(project):
