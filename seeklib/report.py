@@ -242,6 +242,7 @@ READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
         "frames": ("frames trained", "int"),
         "budget_frames": ("frames budgeted", "int"),
         "complete": ("run reached its budget", "yes_no"),
+        "verdicts": ("what was reached, per game, and why where the target is missed", "text"),
         "update_ms": ("one update of the network (ms), by implementation", "num"),
     },
     "06_td3_mujoco": {
@@ -467,6 +468,8 @@ def format_value(v: Any, kind: str = "num") -> str | None:
         return s
     if isinstance(v, dict) and v and all(is_number(x) for x in v.values()):  # one number per task
         return "; ".join(f"{k}: {_num(x, kind)}" for k, x in v.items())
+    if kind == "text" and isinstance(v, dict) and v and all(isinstance(x, str) and x for x in v.values()):
+        return " ".join(v.values())  # one text per task (lesson 05's verdict per game), each naming its task
     if isinstance(v, str) and v:
         return v
     return None

@@ -97,6 +97,8 @@ def test_format_value():
     assert report.format_value(None, "pct") is None
     assert report.format_value(float("nan")) is None
     assert report.format_value(True) is None
+    verdicts = {"Pong": "Verdict, Pong: 6.7.", "Breakout": "Verdict, Breakout: 42.2."}
+    assert report.format_value(verdicts, "text") == "Verdict, Pong: 6.7. Verdict, Breakout: 42.2."
 
 
 def test_tables():
