@@ -191,8 +191,8 @@ def ablation_verdicts(table: pd.DataFrame, steps: int) -> list[str]:
 
 def ablation_figure(table: pd.DataFrame, steps: int, game: str = "Pong"):
     """Two panels of horizontal bars, one row per variant: the final score at ``steps`` and the mean over the
-    evaluations up to it, each the mean over seeds with its 95 % bootstrap interval, a dot per seed and its value
-    (marked "training" while a seed is short of ``steps``)."""
+    evaluations up to it, each the mean over seeds with its 95 % bootstrap interval, a dot per seed and its value.
+    A variant with a seed short of ``steps`` is drawn as its seeds' dots alone, labelled "training"."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 0.45 * len(table) + 1.6), sharey=True)
@@ -202,17 +202,20 @@ def ablation_figure(table: pd.DataFrame, steps: int, game: str = "Pong"):
     for ax, (_, key, low, high, _), per_seed, title in zip(
         axes, ABLATION_MEASURES, ["per_seed", "per_seed_mean"], titles
     ):
-        value = table[key].to_numpy(float)
+        # a variant with a seed short of the budget shows its seeds' dots only: a mean over seeds at different
+        # steps describes none of them
+        training = np.array([at is not None and at < steps for at in table["at_step"]])
+        value = np.where(training, np.nan, table[key].to_numpy(float))
         ax.barh(y, np.nan_to_num(value + 21, nan=0.0), left=-21, color=colors)  # from -21; none if untrained
         err = np.vstack([value - table[low].to_numpy(float), table[high].to_numpy(float) - value]).clip(0)
         ax.errorbar(value, y, xerr=np.nan_to_num(err), fmt="none", color="k", capsize=3)
         for yi, per in zip(y, table[per_seed]):
             ax.plot(per, [yi] * len(per), "k.", ms=5)
-        for yi, v, hi, per, at in zip(y, value, table[high], table[per_seed], table["at_step"]):
+        for yi, v, hi, per, at, busy in zip(y, value, table[high], table[per_seed], table["at_step"], training):
             label = f"{v:+.1f}" if np.isfinite(v) else "n/a"
-            if at is not None and at < steps:
-                label += f" (at {at // 1000}k: training)"
-            right = np.nanmax([hi, *per, -21.0])  # the label goes right of the whisker and the dots
+            if busy:
+                label = f"training (a seed at {at // 1000}k)"
+            right = np.nanmax([hi if not busy else np.nan, *per, -21.0])  # right of the whisker and the dots
             ax.annotate(label, (right, yi), xytext=(4, 0), textcoords="offset points", va="center", fontsize=8)
         ax.set_xlim(-21, 21)
         ax.set_title(title, fontsize=10)
