@@ -102,22 +102,26 @@ def _hand_agent(gamma=0.9, **kw) -> TD3Agent:
 
 def test_td3_target_on_a_fixed_batch_hand_computed():
     agent = _hand_agent(gamma=0.9)
-    next_obs = torch.tensor([[0.5], [2.0]])
-    rewards = torch.tensor([1.0, -1.0])
-    noise = torch.tensor([[0.1], [0.9]])  # scale = 1, so c = 0.5: the second draw is clipped to 0.5
-    # a~ = [tanh(0.5) + 0.1, clip(tanh(2) + 0.5, 1)] = [0.562117, 1.0]
-    # Q'_1 = [relu(0.5 + 0.562117), relu(2 + 1)] = [1.062117, 3.0];  Q'_2 = [1.0, 4.0];  min = [1.0, 3.0]
-    y_trunc = agent.target(next_obs, rewards, torch.tensor([0.0, 0.0]), noise=noise)
-    torch.testing.assert_close(y_trunc, torch.tensor([1.0 + 0.9 * 1.0, -1.0 + 0.9 * 3.0]))
-    y_term = agent.target(next_obs, rewards, torch.tensor([0.0, 1.0]), noise=noise)
-    torch.testing.assert_close(y_term, torch.tensor([1.9, -1.0]))
+    next_obs = torch.tensor([[0.5], [2.0], [1.0]])
+    rewards = torch.tensor([1.0, -1.0, 0.5])
+    # scale = 1, so c = 0.5: the second draw is clipped to 0.5 (then the action bound clips a~ to 1), the third
+    # to -0.5, and only the noise clip keeps that a~ from -0.038 (without it Q'_1 would be 0.96, not 1.26)
+    noise = torch.tensor([[0.1], [0.9], [-0.8]])
+    # a~ = [tanh(0.5) + 0.1, clip(tanh(2) + 0.5, 1), tanh(1) - 0.5] = [0.562117, 1.0, 0.261594]
+    # Q'_1 = [relu(0.5 + 0.562117), relu(2 + 1), relu(1 + 0.261594)] = [1.062117, 3.0, 1.261594]
+    # Q'_2 = [1.0, 4.0, 2.0];  min = [1.0, 3.0, 1.261594]
+    q3 = 1.0 + math.tanh(1.0) - 0.5
+    y_trunc = agent.target(next_obs, rewards, torch.tensor([0.0, 0.0, 0.0]), noise=noise)
+    torch.testing.assert_close(y_trunc, torch.tensor([1.0 + 0.9 * 1.0, -1.0 + 0.9 * 3.0, 0.5 + 0.9 * q3]))
+    y_term = agent.target(next_obs, rewards, torch.tensor([0.0, 1.0, 0.0]), noise=noise)
+    torch.testing.assert_close(y_term, torch.tensor([1.9, -1.0, 0.5 + 0.9 * q3]))
     # the steps in between, through the agent's own nets: mu'(s'), a~ and both Q'_i(s', a~)
     mu_next = agent.actor_target(next_obs)
     torch.testing.assert_close(mu_next, torch.tanh(next_obs))
     a_next = smoothed_target_action(mu_next, noise, agent._noise_clip, agent._low, agent._high)
-    torch.testing.assert_close(a_next, torch.tensor([[math.tanh(0.5) + 0.1], [1.0]]))
+    torch.testing.assert_close(a_next, torch.tensor([[math.tanh(0.5) + 0.1], [1.0], [math.tanh(1.0) - 0.5]]))
     q_next = agent.critic_target(next_obs, a_next)
-    torch.testing.assert_close(q_next, torch.tensor([[0.5 + math.tanh(0.5) + 0.1, 3.0], [1.0, 4.0]]))
+    torch.testing.assert_close(q_next, torch.tensor([[0.5 + math.tanh(0.5) + 0.1, 3.0, q3], [1.0, 4.0, 2.0]]))
 
 
 def test_noise_is_scaled_by_the_action_bound():

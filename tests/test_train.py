@@ -97,6 +97,52 @@ def test_dqn_learns_cartpole_a_bit(tmp_path):
     assert after > before + 30 and after > 100, (before, after)
 
 
+class StepCounter(gym.Env):
+    """obs = [t, k]: step t of episode k. An even episode terminates at t = 3; an odd one runs on until the
+    ``TimeLimit`` of 5 steps truncates it. So every transition's next observation is [t + 1, k], and whether it
+    ended the episode, and how, follows from t + 1 and k alone."""
+
+    observation_space = gym.spaces.Box(0.0, 100.0, (2,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.k, self.t = getattr(self, "k", -1) + 1, 0
+        return np.array([self.t, self.k], np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.array([self.t, self.k], np.float32), 0.0, self.k % 2 == 0 and self.t == 3, False, {}
+
+
+@pytest.mark.parametrize("num_envs", [1, 3])
+def test_the_loop_stores_terminated_truncated_and_the_final_observation(num_envs):
+    """What ``train`` hands the agent at an episode's end: the episode's own last observation (not the first of the
+    next, which the vector env already returns), ``terminated`` at a real end, ``truncated`` (and not
+    ``terminated``) at the time limit."""
+    a = make_agent("dqn", StepCounter.observation_space, StepCounter.action_space, device="cpu", seed=0,
+                   learning_starts=10_000, buffer_size=100)
+    seen = []
+    observe = a.observe_batch
+
+    def record(obs, actions, rewards, next_obs, terminated, truncated):
+        seen.extend(zip(np.asarray(obs), np.asarray(next_obs), np.asarray(terminated), np.asarray(truncated)))
+        observe(obs, actions, rewards, next_obs, terminated, truncated)
+
+    a.observe_batch = record
+    env = lambda train=True: gym.wrappers.TimeLimit(StepCounter(), max_episode_steps=5)  # noqa: E731
+    train(a, env, 60, None, num_envs=num_envs, eval_every=0, progress=False)
+    assert len(seen) == 60
+    ends = {"terminated": 0, "truncated": 0}
+    for obs, nxt, term, trunc in seen:
+        t, k = nxt
+        np.testing.assert_array_equal(nxt, obs + [1, 0])  # never the reset observation [0, k + 1]
+        assert bool(term) == (k % 2 == 0 and t == 3), (obs, nxt, term)
+        assert bool(trunc) == (k % 2 == 1 and t == 5), (obs, nxt, trunc)
+        ends["terminated"] += bool(term)
+        ends["truncated"] += bool(trunc)
+    assert ends["terminated"] >= num_envs and ends["truncated"] >= num_envs, ends
+
 def test_evaluate_reports_success_rate():
     class Succeeds(gym.Env):
         observation_space = gym.spaces.Box(-1, 1, (1,), np.float32)
