@@ -87,3 +87,101 @@ def test_gymnasium_check_env_and_seeding(train):
     b, _ = env.reset(seed=3)
     np.testing.assert_array_equal(a, b)
     env.close()
+
+
+class ScriptedALE:
+    """Stands in for ale-py's ``AtariVectorEnv``: each ``step`` returns the next scripted ``(raw, te, tr, lives)``
+    and records the actions the emulator was given."""
+
+    def __init__(self, lives, script):
+        import gymnasium as gym
+
+        self.single_action_space = gym.spaces.Discrete(4)
+        self.lives, self.script, self.given = np.asarray(lives), list(script), []
+
+    def reset(self, seed=None):
+        return np.zeros((len(self.lives), 4, 84, 84), np.uint8), {"lives": self.lives.copy()}
+
+    def step(self, actions):
+        self.given.append(np.asarray(actions).tolist())
+        raw, te, tr, lives = (np.asarray(x) for x in self.script.pop(0))
+        obs = np.zeros((len(lives), 4, 84, 84), np.uint8)
+        info = {"lives": lives, "final_obs": obs + 9}
+        return obs, raw.astype(np.float64), te.astype(bool), tr.astype(bool), info
+
+
+def _scripted_games(monkeypatch, train, lives, script):
+    import seeklib.envs.atari as atari
+
+    fake = ScriptedALE(lives, script)
+    monkeypatch.setattr(atari, "make_atari_vector", lambda *a, **k: fake)
+    monkeypatch.setattr(atari, "fire_action_index", lambda venv: 1)
+    games = atari.AtariGames("BreakoutNoFrameskip-v4", len(lives), train=train)
+    games.reset()
+    return games, fake
+
+
+def test_atari_games_train_rules_by_hand(monkeypatch):
+    """The training variant, step by step on two scripted games (FIRE is action 1):
+    0: scores 4 and -1            -> rewards clipped to +1, -1; the real score in info["score"]
+    1: game 0 loses a life        -> terminated for learning, the game goes on (not episode_done)
+    2: the agent asks 3, 3        -> game 0 gets FIRE (serve after the lost life); game 1 hits the time limit:
+                                     truncated, not terminated, its last frame in final_obs
+    3: game 0's last life         -> terminated and episode_done (ale restarted it: lives back to 5)
+    4: the agent asks 2, 2        -> passed on as asked (a new game is served by ale's own FIRE reset)"""
+    script = [
+        ([4, -1], [0, 0], [0, 0], [5, 3]),
+        ([0, 0], [1, 0], [0, 0], [4, 3]),
+        ([0, 7], [0, 0], [0, 1], [4, 5]),
+        ([0, 0], [1, 0], [0, 0], [5, 5]),
+        ([0, 0], [0, 0], [0, 0], [5, 5]),
+    ]
+    games, fake = _scripted_games(monkeypatch, True, [5, 3], script)
+    expect = [  # reward, terminated, truncated, episode_done
+        ([1, -1], [0, 0], [0, 0], [0, 0]),
+        ([0, 0], [1, 0], [0, 0], [0, 0]),
+        ([0, 1], [0, 0], [0, 1], [0, 1]),
+        ([0, 0], [1, 0], [0, 0], [1, 0]),
+        ([0, 0], [0, 0], [0, 0], [0, 0]),
+    ]
+    asked = [[2, 3], [2, 2], [3, 3], [0, 0], [2, 2]]
+    for t, (actions, (reward, term, trunc, done)) in enumerate(zip(asked, expect)):
+        _, r, te, tr, info = games.step(actions)
+        np.testing.assert_array_equal(r, reward, err_msg=f"step {t}")
+        np.testing.assert_array_equal(te, np.asarray(term, bool), err_msg=f"step {t}")
+        np.testing.assert_array_equal(tr, np.asarray(trunc, bool), err_msg=f"step {t}")
+        np.testing.assert_array_equal(info["episode_done"], np.asarray(done, bool), err_msg=f"step {t}")
+        np.testing.assert_array_equal(info["_final_obs"], np.asarray(done, bool), err_msg=f"step {t}")
+        np.testing.assert_array_equal(info["action"], fake.given[-1], err_msg=f"step {t}")
+        np.testing.assert_array_equal(info["score"], script[t][0], err_msg=f"step {t}")
+    assert fake.given == [[2, 3], [2, 2], [1, 3], [0, 0], [2, 2]]
+
+
+def test_atari_games_eval_rules_by_hand(monkeypatch):
+    """The evaluation variant: the real score as reward, a lost life ends nothing (but FIRE serves after it),
+    only game over ends the episode."""
+    script = [([7], [0], [0], [3]), ([0], [0], [0], [2]), ([0], [0], [0], [2]), ([0], [1], [0], [3])]
+    games, fake = _scripted_games(monkeypatch, False, [3], script)
+    out = [games.step([0]) for _ in range(4)]
+    assert [float(o[1][0]) for o in out] == [7.0, 0.0, 0.0, 0.0]
+    assert [bool(o[2][0]) for o in out] == [False, False, False, True]
+    assert [bool(o[4]["episode_done"][0]) for o in out] == [False, False, False, True]
+    assert fake.given == [[0], [0], [1], [0]]
+
+
+def test_atari_games_serve_after_every_lost_life_on_the_real_emulator():
+    """Breakout under a policy that never presses FIRE: only the forced FIRE after each lost life brings the
+    ball back, so the game must end (5 lives, 5 terminals, one game over) long before the time limit."""
+    from seeklib.envs.atari import AtariGames
+
+    games = AtariGames("BreakoutNoFrameskip-v4", 1, train=True, seed=0)
+    games.reset(seed=0)
+    terminals = 0
+    for _ in range(5_000):
+        _, _, te, tr, info = games.step([0])
+        terminals += int(te[0])
+        if info["episode_done"][0]:
+            break
+    games.close()
+    assert info["episode_done"][0] and not tr[0], "the game never ended: no serve after a lost life?"
+    assert terminals == 5

@@ -158,3 +158,13 @@ def test_new_transitions_get_max_priority_and_beta_anneals():
     for _ in range(20):
         buf.sample(2)
     assert buf.beta == 1.0
+
+
+def test_priorities_are_abs_td_error_plus_eps_to_the_alpha():
+    """p_i = (|delta_i| + eps)^alpha, by hand: alpha = 0.5, eps = 0.25, delta = -2, 0, 0.75 -> 1.5, 0.5, 1.0."""
+    buf = PrioritizedReplayBuffer(4, BOX, DISCRETE, alpha=0.5, eps=0.25, seed=0)
+    fill(buf, 3)
+    buf.update_priorities([0, 1, 2], np.array([-2.0, 0.0, 0.75]))
+    np.testing.assert_allclose(buf.tree.leaves[:3], [1.5, 0.5, 1.0])
+    np.testing.assert_allclose(buf.probabilities(), [0.5, 1 / 6, 1 / 3])
+    assert buf.max_priority == pytest.approx(1.5)

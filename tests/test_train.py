@@ -120,8 +120,15 @@ def test_the_loop_stores_terminated_truncated_and_the_final_observation(num_envs
     """What ``train`` hands the agent at an episode's end: the episode's own last observation (not the first of the
     next, which the vector env already returns), ``terminated`` at a real end, ``truncated`` (and not
     ``terminated``) at the time limit."""
-    a = make_agent("dqn", StepCounter.observation_space, StepCounter.action_space, device="cpu", seed=0,
-                   learning_starts=10_000, buffer_size=100)
+    a = make_agent(
+        "dqn",
+        StepCounter.observation_space,
+        StepCounter.action_space,
+        device="cpu",
+        seed=0,
+        learning_starts=10_000,
+        buffer_size=100,
+    )
     seen = []
     observe = a.observe_batch
 
@@ -143,6 +150,7 @@ def test_the_loop_stores_terminated_truncated_and_the_final_observation(num_envs
         ends["truncated"] += bool(trunc)
     assert ends["terminated"] >= num_envs and ends["truncated"] >= num_envs, ends
 
+
 def test_evaluate_reports_success_rate():
     class Succeeds(gym.Env):
         observation_space = gym.spaces.Box(-1, 1, (1,), np.float32)
@@ -155,11 +163,11 @@ def test_evaluate_reports_success_rate():
         def step(self, action):
             return np.zeros(1, np.float32), 1.0, True, False, {"is_success": action == 1}
 
-    class Always1:
-        def act(self, obs, explore=False):
-            return 1
+    class GreedyIs1:  # its exploring action would fail every episode
+        def act(self, obs, explore=True):
+            return 0 if explore else 1
 
-    out = evaluate(Always1(), Succeeds(), episodes=3)
+    out = evaluate(GreedyIs1(), Succeeds(), episodes=3)  # noise-free: the seed's evaluation protocol
     assert out["success_rate"] == 1.0 and out["eval_return_mean"] == 1.0
 
 
