@@ -5,7 +5,7 @@ stored as a terminal, the TD3 target built from the online critic, FIRE not pres
 audit applies each one alone to a scratch copy of the project and runs the tests named beside it; every mutation
 must make at least one of them fail ("killed"). A mutation that survives marks a wiring that no test guards.
 
-    python tests/mutation_audit.py            # all 43 (about 15 minutes on an idle core)
+    python tests/mutation_audit.py            # all 44 (about 15 minutes on an idle core)
     python tests/mutation_audit.py D1 T4 B1   # some, by id
 
 It prints one line per mutation and exits 1 if any survived. Not collected by pytest (it is not ``test_*``): its
@@ -206,9 +206,9 @@ M = [
     (
         "P2 frame PER beta not annealed",
         "seeklib/buffers/frame_buffer.py",
-        "return self.beta0 + frac * (1.0 - self.beta0)",
+        "return annealed_beta(self.beta0, self.samples_drawn, self.beta_steps)",
         "return self.beta0",
-        "tests/test_frame_buffer.py tests/test_d3qn.py",
+        "tests/test_buffers.py tests/test_frame_buffer.py tests/test_d3qn.py",
     ),
     (
         "P3 frame PER weights beta 0",
@@ -234,9 +234,16 @@ M = [
     (
         "Q2 PER beta not annealed",
         "seeklib/buffers/prioritized.py",
-        "return self.beta0 + frac * (1.0 - self.beta0)",
+        "return annealed_beta(self.beta0, self.samples_drawn, self.beta_steps)",
         "return self.beta0",
         "tests/test_buffers.py",
+    ),
+    (
+        "Q6 the shared beta schedule frozen at beta0",
+        "seeklib/buffers/sum_tree.py",
+        "return beta0 + frac * (1.0 - beta0)",
+        "return beta0",
+        "tests/test_buffers.py tests/test_frame_buffer.py",
     ),
     (
         "Q3 PER new transitions priority 1",

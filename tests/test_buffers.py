@@ -7,6 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from seeklib.buffers import PrioritizedReplayBuffer, ReplayBuffer, SumTree
+from seeklib.buffers.frame_buffer import PrioritizedFrameReplayBuffer
+from seeklib.buffers.sum_tree import annealed_beta
 
 BOX = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 DISCRETE = gym.spaces.Discrete(4)
@@ -145,12 +147,40 @@ def test_importance_weights_by_hand():
         assert b.weights.max() == pytest.approx(1.0) and b.weights.min() >= 0.25
 
 
-def test_new_transitions_get_max_priority_and_beta_anneals():
+def test_new_transitions_get_max_priority():
     buf = PrioritizedReplayBuffer(10, BOX, DISCRETE, alpha=1.0, beta0=0.4, beta_steps=10, seed=0)
     fill(buf, 3)
     buf.update_priorities([0], [5.0])
     fill(buf, 1)  # slot 3 gets the max priority seen so far
     assert buf.tree.leaves[3] == pytest.approx(5.0)
+
+
+def test_annealed_beta_by_hand():
+    """beta0 = 0.4 over 10 samples: 0.4 at 0, 0.7 at 5, 1 at 10 and after; beta0 = 1 stays 1."""
+    assert [annealed_beta(0.4, n, 10) for n in (0, 5, 10, 25)] == pytest.approx([0.4, 0.7, 1.0, 1.0])
+    assert annealed_beta(1.0, 3, 10) == 1.0
+
+
+def _vector_per(**kw):
+    buf = PrioritizedReplayBuffer(10, BOX, DISCRETE, alpha=1.0, seed=0, **kw)
+    fill(buf, 3)
+    return buf
+
+
+def _frame_per(**kw):
+    buf = PrioritizedFrameReplayBuffer(capacity=50, n_step=1, frame_shape=(2, 2), seed=0, **kw)
+    stack = np.zeros((4, 2, 2), np.uint8)
+    for t in range(3):
+        nxt = np.concatenate([stack[1:], np.full((1, 2, 2), t + 1, np.uint8)])
+        buf.add(stack, t % 4, 0.0, nxt, False, False)
+        stack = nxt
+    return buf
+
+
+@pytest.mark.parametrize("make", [_vector_per, _frame_per], ids=["vector", "frames"])
+def test_both_prioritized_buffers_anneal_beta_per_sample_call(make):
+    """Each ``sample`` call advances the schedule by one: 0.4, then 0.7 after 5 calls, 1 after 10 and beyond."""
+    buf = make(beta0=0.4, beta_steps=10)
     assert buf.beta == pytest.approx(0.4)
     for _ in range(5):
         buf.sample(2)

@@ -165,12 +165,10 @@ def test_one_million_transitions_fit_well_under_10_gb():
     assert buf.nbytes <= frame_buffer_bytes(10_000)
 
 
-def test_per_priorities_alpha_and_beta_schedule_by_hand():
-    """p_i = (|delta_i| + eps)^alpha (alpha = 0.5, eps = 0.25: delta = -2, 0.75 -> 1.5, 1.0), a new transition
-    gets the largest so far, and beta goes from beta0 = 0.4 to 1 linearly over beta_steps = 10 samples."""
-    buf = PrioritizedFrameReplayBuffer(
-        capacity=200, n_step=1, alpha=0.5, eps=0.25, beta0=0.4, beta_steps=10, frame_shape=(H, W)
-    )
+def test_per_priorities_alpha_by_hand():
+    """p_i = (|delta_i| + eps)^alpha (alpha = 0.5, eps = 0.25: delta = -2, 0.75 -> 1.5, 1.0), and a new transition
+    gets the largest so far (the beta schedule is tested for both buffers in test_buffers.py)."""
+    buf = PrioritizedFrameReplayBuffer(capacity=200, n_step=1, alpha=0.5, eps=0.25, frame_shape=(H, W))
     streams = synthetic_streams(1, 3, seed=0)
     for obs, a, r, nxt, _, _ in [next(streams), next(streams)]:
         buf.add(obs[0], a[0], r[0], nxt[0], False, False)
@@ -182,10 +180,3 @@ def test_per_priorities_alpha_and_beta_schedule_by_hand():
     buf.add(obs[0], a[0], r[0], nxt[0], False, False)
     new = np.setdiff1d(np.flatnonzero(buf.valid), slots)
     np.testing.assert_allclose(buf.tree.leaves[new], [1.5])
-    assert buf.beta == pytest.approx(0.4)
-    for _ in range(5):
-        buf.sample(2)
-    assert buf.beta == pytest.approx(0.7)
-    for _ in range(20):
-        buf.sample(2)
-    assert buf.beta == 1.0

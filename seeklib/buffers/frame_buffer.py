@@ -32,7 +32,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from seeklib.buffers.sum_tree import SumTree, importance_weights
+from seeklib.buffers.sum_tree import SumTree, annealed_beta, importance_weights
 from seeklib.buffers.uniform import Batch
 
 STACK = 4
@@ -361,8 +361,7 @@ class PrioritizedFrameReplayBuffer(FrameReplayBuffer):
 
     @property
     def beta(self) -> float:
-        frac = min(1.0, self.samples_drawn / self.beta_steps)
-        return self.beta0 + frac * (1.0 - self.beta0)
+        return annealed_beta(self.beta0, self.samples_drawn, self.beta_steps)
 
     def sample(self, batch_size: int, beta: float | None = None) -> FrameBatch:
         self._check_can_sample(batch_size)

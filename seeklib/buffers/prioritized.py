@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from seeklib.buffers.sum_tree import SumTree, importance_weights
+from seeklib.buffers.sum_tree import SumTree, annealed_beta, importance_weights
 from seeklib.buffers.uniform import Batch, ReplayBuffer
 
 
@@ -51,8 +51,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
     @property
     def beta(self) -> float:
         """beta annealed linearly from ``beta0`` to 1 over ``beta_steps`` sample calls."""
-        frac = min(1.0, self.samples_drawn / self.beta_steps)
-        return self.beta0 + frac * (1.0 - self.beta0)
+        return annealed_beta(self.beta0, self.samples_drawn, self.beta_steps)
 
     def _on_add(self, index: int) -> None:
         self.tree.update([index], [self.max_priority])

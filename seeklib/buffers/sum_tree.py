@@ -10,6 +10,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def annealed_beta(beta0: float, samples_drawn: int, beta_steps: int) -> float:
+    """The importance-sampling exponent, linear from ``beta0`` (in [0, 1]) to 1 over ``beta_steps`` samples.
+
+    Schaul et al. (2016) anneal beta to 1 because the bias of prioritized sampling matters most near the end of
+    training, when the estimates should converge; early on, larger steps on surprising transitions help.
+    """
+    frac = min(1.0, samples_drawn / max(1, beta_steps))
+    return beta0 + frac * (1.0 - beta0)
+
+
 def importance_weights(sampled: np.ndarray, beta: float) -> np.ndarray:
     """Schaul et al. (2016): w_i = (N P(i))^(-beta) / max_j w_j, the max over the sampled batch.
 
