@@ -82,7 +82,8 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                              "best_unfiltered_setting": "text", "best_unfiltered_success_rate": "pct",
                              "success_rate_trained_filtered": "pct", "baseline_success_rate": "pct",
                              "eval_forests": "int", "best_steps": "int"},
-    "05_d3qn_atari": {"pong_eval_return": "return", "breakout_eval_return": "return", "frames": "int"},
+    "05_d3qn_atari": {"pong_eval_return": "return", "breakout_eval_return": "return", "frames": "int",
+                      "ablation_verdict": "text"},
     "06_td3_mujoco": {"hopper_eval_return": "return", "humanoid_eval_return": "return", "steps": "int",
                       "seeds": "seeds", "ddpg_final_bias": "num", "td3_final_bias": "num"},
 }  # fmt: skip
