@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from seeklib.buffers.frame_buffer import (
     FrameReplayBuffer,
@@ -15,11 +17,13 @@ from seeklib.buffers.sum_tree import importance_weights
 H = W = 6  # tiny frames keep the test fast; the logic does not depend on the size
 
 
-def synthetic_streams(n_envs: int, steps: int, seed: int):
+def synthetic_streams(n_envs: int, steps: int, seed: int, p_term: float = 0.05, p_trunc: float = 0.02):
     """Frame-stacked episodes with terminal life losses that continue, game overs, truncations, resets.
 
-    Yields per step the arrays ``obs, actions, rewards, next_obs, terminated, truncated`` (leading dim n_envs).
-    Resets pad the first stack with zeros (as ale-py does) or repeat the first frame (as gymnasium does).
+    Yields per step the arrays ``obs, actions, rewards, next_obs, terminated, truncated`` (leading dim n_envs);
+    each step is terminal with probability ``p_term`` (half of them continue, as a lost life does) and else
+    truncated with probability ``p_trunc``. Resets pad the first stack with zeros (as ale-py does) or repeat
+    the first frame (as gymnasium does).
     """
     rng = np.random.default_rng(seed)
 
@@ -36,8 +40,8 @@ def synthetic_streams(n_envs: int, steps: int, seed: int):
         frames = rng.integers(0, 256, (n_envs, H, W), dtype=np.uint8)
         next_obs = np.concatenate([obs[:, 1:], frames[:, None]], axis=1)
         u = rng.random(n_envs)
-        terminated = u < 0.05  # life loss or game over
-        truncated = (u >= 0.05) & (u < 0.07)
+        terminated = u < p_term  # life loss or game over
+        truncated = (u >= p_term) & (u < p_term + p_trunc)
         game_over = truncated | (terminated & (rng.random(n_envs) < 0.5))  # half the terminals continue
         yield obs, actions, rewards, next_obs, terminated, truncated
         obs = next_obs.copy()
@@ -76,33 +80,60 @@ class NaiveNStep:
         return obs, a, ret, nxt, float(done), m
 
 
-@pytest.mark.parametrize("n_envs,n_step,prioritized", [(1, 1, False), (3, 3, False), (2, 3, True)])
-def test_frame_buffer_matches_naive_stacks(n_envs, n_step, prioritized):
+def check_against_naive(n_envs, n_step, prioritized, capacity, steps, stream_seed, p_term=0.05, p_trunc=0.02, batch=16):
+    """Feed ``steps`` steps of ``n_envs`` synthetic streams and check every sampled transition against the naive
+    full-stack n-step reference: stacks, action, n-step return, terminal flag, n and gamma^n."""
     gamma = 0.9
     cls = PrioritizedFrameReplayBuffer if prioritized else FrameReplayBuffer
-    # small capacity so the rings wrap many times and overwritten stacks must be dropped
-    buf = cls(capacity=n_envs * 80, n_envs=n_envs, n_step=n_step, gamma=gamma, frame_shape=(H, W), seed=0)
+    buf = cls(capacity=capacity, n_envs=n_envs, n_step=n_step, gamma=gamma, frame_shape=(H, W), seed=0)
     naive = NaiveNStep(n_step, gamma)
     slot_to = {}  # global slot -> (stream, index in naive sequence)
-    for obs, a, r, nxt, te, tr in synthetic_streams(n_envs, 600, seed=n_envs + n_step):
+    for obs, a, r, nxt, te, tr in synthetic_streams(n_envs, steps, stream_seed, p_term, p_trunc):
         for s in range(n_envs):
             buf.add(obs[s], a[s], r[s], nxt[s], te[s], tr[s], env_index=s)
             t = naive.add(s, obs[s], a[s], r[s], nxt[s], te[s], tr[s])
             slot_to[buf.last_slot] = (s, t)
-        if len(buf) >= 16:
-            batch = buf.sample(16)
-            for i, g in enumerate(batch.indices):
+        if len(buf) >= batch:
+            sample = buf.sample(batch)
+            for i, g in enumerate(sample.indices):
                 s, t = slot_to[int(g)]
                 e_obs, e_a, e_ret, e_next, e_done, e_m = naive.expected(s, t)
-                np.testing.assert_array_equal(batch.obs[i], e_obs)
-                np.testing.assert_array_equal(batch.next_obs[i], e_next)
-                assert batch.actions[i] == e_a
-                assert batch.rewards[i] == pytest.approx(e_ret, rel=1e-6, abs=1e-6)
-                assert batch.terminated[i] == e_done
-                assert batch.n_steps[i] == e_m
-                assert batch.discounts[i] == pytest.approx(gamma**e_m, rel=1e-6)
+                np.testing.assert_array_equal(sample.obs[i], e_obs)
+                np.testing.assert_array_equal(sample.next_obs[i], e_next)
+                assert sample.actions[i] == e_a
+                assert sample.rewards[i] == pytest.approx(e_ret, rel=1e-6, abs=1e-6)
+                assert sample.terminated[i] == e_done
+                assert sample.n_steps[i] == e_m
+                assert sample.discounts[i] == pytest.approx(gamma**e_m, rel=1e-6)
             if prioritized:
-                buf.update_priorities(batch.indices, np.random.default_rng(0).random(16))
+                buf.update_priorities(sample.indices, np.random.default_rng(0).random(batch))
+
+
+@pytest.mark.parametrize("n_envs,n_step,prioritized", [(1, 1, False), (3, 3, False), (2, 3, True)])
+def test_frame_buffer_matches_naive_stacks(n_envs, n_step, prioritized):
+    # small capacity so the rings wrap many times and overwritten stacks must be dropped
+    check_against_naive(n_envs, n_step, prioritized, n_envs * 80, 600, stream_seed=n_envs + n_step)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    n_envs=st.integers(1, 3),
+    n_step=st.integers(1, 5),
+    prioritized=st.booleans(),
+    extra_slots=st.integers(0, 40),  # above the smallest capacity the buffer accepts: wrap-around at every size
+    steps=st.integers(1, 150),
+    stream_seed=st.integers(0, 2**16),
+    p_term=st.sampled_from([0.0, 0.05, 0.3, 1.0]),  # no episode end, rare ends, one-step episodes
+    p_trunc=st.sampled_from([0.0, 0.05, 0.5]),
+)
+def test_frame_buffer_matches_naive_stacks_for_any_episode_structure(
+    n_envs, n_step, prioritized, extra_slots, steps, stream_seed, p_term, p_trunc
+):
+    """The property behind the fixed cases: whatever the capacity (down to the smallest accepted), the n-step,
+    the number of streams and how often episodes end (by a terminal that continues, a game over or a time
+    limit), every sampled transition is exactly the naive reference's."""
+    capacity = n_envs * (4 * (4 + n_step) + extra_slots)
+    check_against_naive(n_envs, n_step, prioritized, capacity, steps, stream_seed, p_term, p_trunc, batch=8)
 
 
 def test_sampled_slots_are_only_complete_transitions():
