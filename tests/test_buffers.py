@@ -83,6 +83,27 @@ def test_buffer_state_round_trip():
     assert other.pos == buf.pos and other.max_priority == buf.max_priority
 
 
+@settings(max_examples=40, deadline=None)
+@given(capacity=st.integers(1, 12), n=st.integers(0, 40), prioritized=st.booleans())
+def test_ring_buffer_holds_exactly_the_newest_transitions(capacity, n, prioritized):
+    """After any number of adds, the buffer holds the newest min(n, capacity) transitions, each one whole (its
+    obs, action, next obs and flags from the same add), and a state_dict round trip keeps them all."""
+    cls = PrioritizedReplayBuffer if prioritized else ReplayBuffer
+    buf = cls(capacity, BOX, DISCRETE, seed=0)
+    fill(buf, n)
+    assert len(buf) == min(n, capacity) and buf.pos == n % capacity
+    kept = sorted(int(r) for r in buf.rewards[: len(buf)])
+    assert kept == list(range(max(0, n - capacity), n))
+    for slot in range(len(buf)):
+        i = int(buf.rewards[slot])
+        assert buf.obs[""][slot][0] == i and buf.next_obs[""][slot][0] == i + 1 and buf.actions[slot] == i % 4
+        assert buf.terminated[slot] == (i % 5 == 0) and buf.truncated[slot] == (i % 7 == 0)
+    other = cls(capacity, BOX, DISCRETE, seed=0)
+    other.load_state_dict(buf.state_dict())
+    assert len(other) == len(buf) and other.pos == buf.pos
+    np.testing.assert_array_equal(other.rewards, buf.rewards)
+
+
 # ---- the sum tree against a brute-force cumulative sum ----------------------------------------------
 @settings(max_examples=60, deadline=None)
 @given(
