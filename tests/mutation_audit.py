@@ -5,7 +5,7 @@ stored as a terminal, the TD3 target built from the online critic, FIRE not pres
 audit applies each one alone to a scratch copy of the project and runs the tests named beside it; every mutation
 must make at least one of them fail ("killed"). A mutation that survives marks a wiring that no test guards.
 
-    python tests/mutation_audit.py            # all 44 (about 15 minutes on an idle core)
+    python tests/mutation_audit.py            # all 44 (about 6 minutes on a free core)
     python tests/mutation_audit.py D1 T4 B1   # some, by id
 
 It prints one line per mutation and exits 1 if any survived. Not collected by pytest (it is not ``test_*``): its
