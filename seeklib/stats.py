@@ -60,9 +60,12 @@ def seed_band(
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval ``(low, high)`` of a binomial proportion ``successes / n``."""
+    """Wilson score interval ``(low, high)`` of a binomial proportion ``successes / n``, ``0 <= successes <= n``;
+    ``(nan, nan)`` for ``n = 0``."""
     if n <= 0:
         return math.nan, math.nan
+    if not 0 <= successes <= n:
+        raise ValueError(f"wilson_interval: successes must lie in [0, n] = [0, {n}], got {successes}")
     from scipy import stats
 
     z = float(stats.norm.ppf(0.5 + confidence / 2))

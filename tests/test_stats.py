@@ -36,6 +36,10 @@ def test_intervals_and_their_overlap():
     lo, hi = wilson_interval(0, 100)  # no success in 100: [0, z^2 / (n + z^2)]
     z = 1.959963984540054
     assert lo == pytest.approx(0.0, abs=1e-12) and hi == pytest.approx(z * z / (100 + z * z))
+    lo, hi = wilson_interval(100, 100)  # all 100: the mirror image
+    assert lo == pytest.approx(100 / (100 + z * z)) and hi == pytest.approx(1.0, abs=1e-12)
+    with pytest.raises(ValueError, match=r"\[0, n\] = \[0, 300\], got 303"):  # e.g. a crash counted twice
+        wilson_interval(303, 300)
     assert seed_interval([0.7, 0.7, 0.7]) == pytest.approx((0.7, 0.7, 0.7))
     mean, low, high = seed_interval([0.0, 0.5, 1.0])
     assert mean == 0.5 and 0.0 <= low < 0.5 < high <= 1.0
