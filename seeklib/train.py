@@ -307,8 +307,10 @@ def train(
         elif resume:
             print(f"--resume: no checkpoint in {run_dir}; starting a fresh run there")
         run_provenance = {**provenance(), "resumes": resumes}
-        timed = {**run_provenance, "step": step, "wall_time_s": round(wall_before, 1)}
-        write_text_atomic(run_dir / "provenance.json", json.dumps(timed, indent=2))
+        if step < total_steps or not (run_dir / "provenance.json").exists():
+            # a call that only loads a finished run trains nothing: it keeps the record of the commit that did
+            timed = {**run_provenance, "step": step, "wall_time_s": round(wall_before, 1)}
+            write_text_atomic(run_dir / "provenance.json", json.dumps(timed, indent=2))
 
     venv = vector_env() if vector_env is not None else sync_vector_env(lambda train: _make(make_env, train), num_envs)
     n = int(venv.num_envs)

@@ -197,3 +197,29 @@ def test_the_report_provenance_table_shows_what_trained_the_runs():
          "cpus": {"AMD EPYC": 6}}  # fmt: skip
     assert _training(t) == "6 runs, 3:01:01 in all; `810e5c6ae3f5`, commit not recorded; AMD EPYC"
     assert _training(None) == "—"
+
+
+def test_loading_a_finished_run_keeps_the_provenance_of_the_commit_that_trained_it(tmp_path, monkeypatch):
+    """A lesson that reuses a finished run (cached) trains nothing: provenance.json still names the commit and
+    the machine that trained it, not the notebook's, so a figure's sidecar carries the real training provenance."""
+    import seeklib.runs as runs
+    from seeklib.train import train
+
+    def make_env(train):
+        return gym.make("CartPole-v1")
+
+    cfg = {"learning_starts": 10, "batch_size": 8, "buffer_size": 100}
+    env = make_env(True)
+    monkeypatch.setattr(runs, "git_commit", lambda: "a" * 40)
+    train(make_agent("dqn", env.observation_space, env.action_space, **cfg), make_env, 30, tmp_path,
+          eval_every=10**9, progress=False)  # fmt: skip
+    trained = json.loads((tmp_path / "provenance.json").read_text())
+    assert trained["git_commit"] == "a" * 40 and trained["step"] == 30
+    monkeypatch.setattr(runs, "git_commit", lambda: "b" * 40)  # a later commit only loads it
+    train(make_agent("dqn", env.observation_space, env.action_space, **cfg), make_env, 30, tmp_path,
+          eval_every=10**9, progress=False, resume=True)  # fmt: skip
+    assert json.loads((tmp_path / "provenance.json").read_text()) == trained
+    train(make_agent("dqn", env.observation_space, env.action_space, **cfg), make_env, 40, tmp_path,
+          eval_every=10**9, progress=False, resume=True)  # fmt: skip
+    continued = json.loads((tmp_path / "provenance.json").read_text())  # trains on: the commit that continued it
+    assert (continued["git_commit"], continued["step"], continued["resumes"]) == ("b" * 40, 40, 1)
