@@ -10,7 +10,8 @@
   | a sweep (``seeklib.sweep``) | ``<root>/<env>__<algo>__<key=value...>__seed<k>``    |
   | a lesson                    | ``<root>/<notebook>/<profile>/<run name>`` (``lesson_runs``) |
 * ``provenance()``: the commit that trains a run (with ``-dirty`` when the tree has uncommitted changes),
-  the machine and the library versions; a run writes it to ``provenance.json`` at each start and resume.
+  the machine and the library versions; a run writes it to ``provenance.json`` at each start and each resume
+  that trains (a call that only loads a finished run leaves the record of what trained it).
 * ``config_differences(old, new)``: which keys of two run configs differ, so ``--resume`` can refuse a run
   whose settings are not the ones asked for, naming the keys.
 * ``GracefulStop``: turns SIGTERM / SIGINT into a flag the training loop polls, so it can write a last
@@ -132,8 +133,8 @@ def training_provenance(run_dirs) -> dict[str, Any]:
 
     ``wall_time_s`` is the sum over runs of each run's own training wall time (seconds, resumed attempts added up;
     from ``provenance.json``, or the checkpoint of a run written before it kept it there); ``commits`` and
-    ``cpus`` count runs per training commit (``provenance.json``, rewritten at each start and resume: the last
-    attempt's) and per CPU. Run directories that do not exist are skipped.
+    ``cpus`` count runs per training commit (``provenance.json``, rewritten at each start and each resume that trains:
+    the last training attempt's) and per CPU. Run directories that do not exist are skipped.
     """
     from seeklib.checkpoint import load_checkpoint
 
