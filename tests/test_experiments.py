@@ -85,3 +85,20 @@ def test_lesson_04_runs_through_the_executor_match_the_serial_path(tmp_path):
     lesson.run(calls)  # finished: loaded; the lesson keeps each run directory its numbers rest on, once
     lesson.run(calls[:1])
     assert lesson.used == [Path(r["run_dir"]) for r in serial]
+
+
+def test_a_resumed_run_keeps_its_visits_numbered_by_the_global_step(tmp_path):
+    """Lesson 04's visitation maps: a run stopped at a checkpoint and resumed has every step's position, the ones
+    before the stop included, each at its global step (a resumed run used to start a new list at step 0)."""
+    from seeklib.experiments import source_seeking as ss
+
+    cfg = {**ss.FIXED_CONFIG, "learning_starts": 32, "hidden": [16]}
+    kw = dict(seed=0, record_visits=True, progress=False, resume=True)
+    straight = ss.train_run(cfg, run_dir=tmp_path / "straight", total_steps=120, **kw)["visits"]
+    ss.train_run(cfg, run_dir=tmp_path / "stopped", total_steps=60, **kw)  # the stop: a checkpoint at 60
+    resumed = ss.train_run(cfg, run_dir=tmp_path / "stopped", total_steps=120, **kw)["visits"]
+    steps = resumed[:, 0]
+    assert steps.min() == 0 and steps.max() == 120 and np.all(np.diff(steps) >= 0)
+    assert set(range(121)) <= set(steps.astype(int).tolist())  # no step missing
+    before = straight[straight[:, 0] <= 60]
+    np.testing.assert_array_equal(resumed[: len(before)], before)  # the first 60 steps as the run flew them

@@ -32,7 +32,7 @@ from seeklib.envs.wrappers import (  # noqa: F401  (re-exported: lessons 03-04 u
     VisitRecorder,
     env_factory,
 )
-from seeklib.train import train
+from seeklib.train import Callback, train
 
 #: Seed 003's setting (sec. 3.4-3.5): SGD 2e-3 decayed x0.1 every 100 epochs, tau = 1e-3, OU as printed.
 SEED_CONFIG: dict[str, Any] = {
@@ -102,6 +102,31 @@ FILTERED_FUSION_ENV: dict[str, Any] = {**FUSION_ENV, "safety_filter": True}
 GPS_FUSION_ENV: dict[str, Any] = {**FUSION_ENV, "gps": True}
 
 
+class VisitLog(Callback):
+    """The positions a ``VisitRecorder`` took during training, kept in the run's checkpoint, so that a run resumed
+    from a checkpoint continues them, numbered by the global step. (Without it a resumed run's visits began again
+    at step 0: the visits before the stop were lost and the rest shifted to the start of training.)"""
+
+    name = "visits"
+
+    def __init__(self, recorders: list):
+        self.recorders, self.before, self.offset = recorders, [], 0
+
+    def on_start(self, run) -> None:
+        self.offset = run.step  # this call's recorder counts its own steps from 0
+
+    def visits(self) -> list[tuple[int, float, float]]:
+        """Every ``(global step, x, y)`` of the run so far, earlier calls' first."""
+        now = self.recorders[0].visits if self.recorders else []
+        return self.before + [(t + self.offset, x, y) for t, x, y in now]
+
+    def state(self) -> dict:
+        return {"visits": self.visits()}
+
+    def load_state(self, state: dict) -> None:
+        self.before = [tuple(v) for v in state.get("visits", [])]
+
+
 def train_run(
     config: dict | None,
     *,
@@ -138,6 +163,7 @@ def train_run(
     probe = make_env(train=False)
     agent = make_agent(algo, probe.observation_space, probe.action_space, device=device, seed=seed, **(config or {}))
     probe.close()
+    visit_log = VisitLog(recorders) if record_visits else None
     ckpt = Path(run_dir) / "checkpoint.pt" if run_dir is not None else None
     steps_before = 0 if ckpt is None or not (resume and ckpt.exists()) else None  # None: resumed, steps unknown
     started = time.time()
@@ -153,10 +179,10 @@ def train_run(
         progress=progress,
         log_every=min(1_000, max(10, total_steps // 100)),
         extra_config={"env": {"obs_mode": obs_mode, "reward": reward, **env_kwargs}},
-        callbacks=callbacks,
+        callbacks=(*callbacks, visit_log) if visit_log else callbacks,
     )
     elapsed = time.time() - started
-    visits = np.array(recorders[0].visits, dtype=np.float32) if recorders else np.zeros((0, 3), np.float32)
+    visits = np.array(visit_log.visits() if visit_log else [], dtype=np.float32).reshape(-1, 3)
     train_wall_s = None
     if run_dir is not None:
         timing_path = Path(run_dir) / "train_time.json"
