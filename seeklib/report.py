@@ -152,7 +152,9 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
 
 # A lesson split out of another reads the results file of the lesson it came from until it has run itself in
 # the report profile (its metrics were measured there, by the same code, before the split; the sidecar says so).
-SPLIT_FROM: dict[str, str] = {"04_vision_and_safety": "04_reward_shaping"}
+# figures/04_presplit.json is lesson 04's results file from before the split, kept once 04_reward_shaping has
+# written its own (its sidecar still names the notebook, commit and profile that measured it).
+SPLIT_FROM: dict[str, str] = {"04_vision_and_safety": "04_presplit"}
 
 LESSON_TITLES: dict[str, str] = {
     "00_source_seeking_env": "The source-seeking world",
@@ -1257,7 +1259,9 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
     for pt in sorted(fig_dir.glob("*.pt")):  # a lesson's saved policy (``seeklib.figures.save_policy``)
         problems += _sidecar_problems(pt.with_suffix(".json"), f"policy {pt.name}")
     for js in sorted(fig_dir.glob("*.json")):
-        if js.stem not in REQUIRED_METRICS and not any(js.with_suffix(x).exists() for x in (".png", ".gif", ".pt")):
+        if js.stem not in {*REQUIRED_METRICS, *SPLIT_FROM.values()} and not any(
+            js.with_suffix(x).exists() for x in (".png", ".gif", ".pt")
+        ):
             problems.append(
                 f"figures/{js.name}: neither a sidecar (no {js.stem}.png, .gif or .pt) nor a lesson's results"
             )
