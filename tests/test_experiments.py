@@ -102,3 +102,5 @@ def test_a_resumed_run_keeps_its_visits_numbered_by_the_global_step(tmp_path):
     assert set(range(121)) <= set(steps.astype(int).tolist())  # no step missing
     before = straight[straight[:, 0] <= 60]
     np.testing.assert_array_equal(resumed[: len(before)], before)  # the first 60 steps as the run flew them
+    loaded = ss.train_run(cfg, run_dir=tmp_path / "stopped", total_steps=120, **kw)["visits"]
+    np.testing.assert_array_equal(loaded, resumed)  # a call that only loads the finished run adds no visit

@@ -110,14 +110,18 @@ class VisitLog(Callback):
     name = "visits"
 
     def __init__(self, recorders: list):
-        self.recorders, self.before, self.offset = recorders, [], 0
+        self.recorders, self.before, self.offset, self.stepped = recorders, [], 0, False
 
     def on_start(self, run) -> None:
         self.offset = run.step  # this call's recorder counts its own steps from 0
 
+    def on_step(self, run) -> None:
+        self.stepped = True
+
     def visits(self) -> list[tuple[int, float, float]]:
-        """Every ``(global step, x, y)`` of the run so far, earlier calls' first."""
-        now = self.recorders[0].visits if self.recorders else []
+        """Every ``(global step, x, y)`` of the run so far, earlier calls' first. A call that only loads a finished
+        run adds nothing (its recorder saw one reset, not a training step)."""
+        now = self.recorders[0].visits if self.recorders and self.stepped else []
         return self.before + [(t + self.offset, x, y) for t, x, y in now]
 
     def state(self) -> dict:
