@@ -523,6 +523,13 @@ class ReportContext:
             self._results[stem] = res
         return self._results[stem]
 
+    def source_note(self, stem: str, provenance: str) -> str:
+        """Which file a lesson's numbers are read from and what made it, said plainly when it is not the lesson's."""
+        if stem in SPLIT_FROM and not (self.source / f"{stem}.json").exists():
+            return (f"`figures/{SPLIT_FROM[stem]}.json` ({provenance}): lesson {stem[:2]}'s results from before it "
+                    f"was split, as `{stem}` has not run in the report profile since")  # fmt: skip
+        return f"`figures/{stem}.json` ({provenance})"
+
     def value(self, lesson: str, name: str, key: str | None = None) -> Any:
         """The raw value of a required metric; ``key`` picks one entry of a per-task dict (``frames`` per game)."""
         stem = lesson_of(lesson)
@@ -624,7 +631,7 @@ class ReportContext:
                 out.append(f"{spec['caption']}:\n\n" + head + "\n".join(lines))
         if not out:
             return "> *No results to show yet.*"
-        out.append(f"*From `figures/{stem}.json` ({_provenance(res)}); every value it holds is in the appendix.*")
+        out.append(f"*From {self.source_note(stem, _provenance(res))}; every value it holds is in the appendix.*")
         return "\n\n".join(out)
 
     def results_table(self, lesson: str) -> str:
@@ -655,7 +662,7 @@ class ReportContext:
             out.append("| metric | value |\n| --- | --- |\n" + "\n".join(rows))
         out += [f"**{name}**\n\n{table}" for name, table in nested]
         if res is not None:
-            out.append(f"*From `figures/{stem}.json` ({_provenance(res)}).*")
+            out.append(f"*From {self.source_note(stem, _provenance(res))}.*")
         return "\n\n".join(out)
 
     def provenance_table(self) -> str:
