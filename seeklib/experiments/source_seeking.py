@@ -794,13 +794,15 @@ def lr_grid_figure(rows: list[dict], grid: list[float], title: str):
     return fig
 
 
-def rate_bars(ax, rows: list[dict], xlabel: str) -> None:
+def rate_bars(ax, rows: list[dict], xlabel: str, colors: list[str] | None = None) -> None:
     """Horizontal bars of success rates, one per row ``{"label", "stats"}`` (``rate_stats``): the mean, its
-    interval as an error bar, each seed as a dot, and the value written beside the bar (so 0 % shows)."""
+    interval as an error bar, each seed as a dot, and the value written beside the bar (so 0 % shows).
+    ``colors``: one per row (e.g. those of the curves beside it); by default the first row (the reference) C0,
+    the others C1."""
     y = np.arange(len(rows))
     means = np.array([r["stats"]["mean"] for r in rows])
     err = np.array([[r["stats"]["mean"] - r["stats"]["low"], r["stats"]["high"] - r["stats"]["mean"]] for r in rows])
-    ax.barh(y, means, color=["C0"] + ["C1"] * (len(rows) - 1))
+    ax.barh(y, means, color=colors or ["C0"] + ["C1"] * (len(rows) - 1))
     ax.errorbar(means, y, xerr=np.clip(err.T, 0, None), fmt="none", color="k", capsize=3)
     for yi, r in zip(y, rows):
         ax.plot(r["stats"]["per_seed"], [yi] * len(r["stats"]["per_seed"]), "k.", ms=4)
