@@ -272,18 +272,19 @@ BUDGETS["04_reward_shaping"] = {
 # 04_reward_shaping's run store and share that lesson's training keys (_SHARED_04), so the state-mode TD3 runs
 # both lessons use are trained once. Image mode with the seed's observation and listing nets has its own,
 # honestly small, budget (listing nets on one CPU core); the camera runs (CameraVector, TD3) train best_steps
-# like the state runs, on camera_seeds.
+# like the state runs, on camera_seeds. The choice among filtered and unfiltered settings is made on
+# choice_forests forests that no checkpoint choice has seen (source_seeking.CHOICE_SEED).
 _SHARED_04 = ("total_steps", "learning_starts", "variant_forests", "eval_forests", "select_every",
               "select_forests", "best_steps", "best_select_every", "workers", "seeds")  # fmt: skip
 _VISION_04 = {
     "smoke": {"camera_seeds": [0], "image_seeds": [0], "image_steps": 70, "image_size": 32, "image_buffer": 1_000,
-              "image_train_freq": 4, "image_forests": 1},
+              "image_train_freq": 4, "image_forests": 1, "choice_forests": 1},
     "tutorial": {"camera_seeds": [0], "image_seeds": [0], "image_steps": 300, "image_size": 32,
-                 "image_buffer": 5_000, "image_train_freq": 4, "image_forests": 2},
+                 "image_buffer": 5_000, "image_train_freq": 4, "image_forests": 2, "choice_forests": 5},
     "report": {"camera_seeds": [0, 1, 2], "image_seeds": [0, 1, 2], "image_steps": 3_000, "image_size": 32,
-               "image_buffer": 20_000, "image_train_freq": 4, "image_forests": 100},
+               "image_buffer": 20_000, "image_train_freq": 4, "image_forests": 100, "choice_forests": 100},
     "paper": {"camera_seeds": [0, 1, 2], "image_seeds": [0, 1, 2], "image_steps": 200_000, "image_size": 64,
-              "image_buffer": 100_000, "image_train_freq": 1, "image_forests": 100},
+              "image_buffer": 100_000, "image_train_freq": 1, "image_forests": 100, "choice_forests": 100},
 }  # fmt: skip
 BUDGETS["04_vision_and_safety"] = {
     p: {**{k: BUDGETS["04_reward_shaping"][p][k] for k in _SHARED_04}, **_VISION_04[p]} for p in PROFILES

@@ -234,7 +234,7 @@ READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
         "best_unfiltered_setting": ("best setting without a safety filter", "text"),
         "best_unfiltered_success_rate": ("its held-out success", "pct"),
         "success_rate_trained_filtered_per_seed": ("TD3 trained behind the safety filter", "per_seed_pct"),
-        "best_overall_setting": ("best of all settings (chosen on validation forests)", "text"),
+        "best_overall_setting": ("best of all settings (chosen on the choice forests)", "text"),
         "best_overall_success_rate_per_seed": ("its held-out success", "per_seed_pct"),
         "baseline_filtered_success_rate": ("scripted searcher behind the same safety filter", "pct"),
         "image_steps_per_s": ("training speed, camera observations (steps/s)", "num"),

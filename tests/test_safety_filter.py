@@ -167,3 +167,45 @@ def test_position_feature_appends_the_gps_fix_in_units_of_the_half_side():
     fused.close()
     with pytest.raises(ValueError, match="vector observation"):
         ss.PositionFeature(gym.make("seeklib/SourceSeeking-v0", obs_mode="image", image_size=16))
+
+
+def test_filter_rows_score_every_setting_on_the_choice_forests(tmp_path, monkeypatch):
+    """The choice among filtered and unfiltered settings is made on forests no checkpoint choice has seen: every row
+    gets the same measurement there, and only a policy flown as it was trained keeps its (optimistic) own
+    validation score."""
+    cfg = {**ss.FIXED_CONFIG, "learning_starts": 32, "hidden": [16]}
+    run = ss.run_variant("t", cfg, root=tmp_path, total_steps=64, forests=1, env_kwargs=ss.FIXED_ENV, progress=False,
+                         select_every=64, select_forests=1)  # fmt: skip
+    run["seed"] = 0
+    settings = [{"setting": "state", "runs": [run], "obs_mode": "state", "env_kwargs": ss.FIXED_ENV}]
+    calls, measure = [], ss.held_out_cached
+
+    def spy(run_dir, **kw):  # success rates of a 64-step policy are all 0: check what is measured where
+        calls.append(kw)
+        return measure(run_dir, **kw)
+
+    monkeypatch.setattr(ss, "held_out_cached", spy)
+    rows = ss.filter_rows(settings, {"none": None, "all": True}, forests=1, choice_forests=2)
+    on_choice = [c["env_kwargs"] for c in calls if c.get("seed") == ss.CHOICE_SEED and c["forests"] == 2]
+    assert on_choice == [r["env_kwargs"] for r in rows]  # every row, the unfiltered one too
+    assert [c for c in calls if c.get("seed") is None] == [{"obs_mode": "state", "forests": 1,
+                                                             "env_kwargs": rows[1]["env_kwargs"]}]  # fmt: skip
+    assert [r["filter"] for r in rows] == ["none", "all"]
+    unfiltered, filtered = rows
+    assert unfiltered["validation_success"] == ss.validation_score(run) and filtered["validation_success"] is None
+    assert unfiltered["success_rate"] == run["heldout"]["success_rate"]  # flown as trained: its own held-out result
+    from seeklib.agents import load_agent
+
+    agent = load_agent(Path(run["run_dir"]) / "best.pt", device="cpu")
+    for row in rows:
+        direct = ss.held_out_success(agent, forests=2, env_kwargs=row["env_kwargs"], seed=ss.CHOICE_SEED)
+        assert row["choice_success"] == pytest.approx(direct["success_rate"])
+    firsts = sorted((ss.HELD_OUT_SEED, ss.VALIDATION_SEED, ss.CHOICE_SEED))  # 100 forests each, none shared
+    assert all(b - a >= 100 for a, b in zip(firsts, firsts[1:]))
+    budget = {"select_forests": 1, "eval_forests": 1, "choice_forests": 2}
+    assert ss.selection_set(budget, [], {})["choice_forests"] == {
+        "first_seed": ss.CHOICE_SEED,
+        "count": 2,
+        "used_for": "choosing among settings whose checkpoints the validation forests chose",
+    }
+    assert "choice_forests" not in ss.selection_set({"select_forests": 1, "eval_forests": 1}, [], {})

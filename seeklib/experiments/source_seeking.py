@@ -81,6 +81,12 @@ TD3_FIXED_CONFIG: dict[str, Any] = {
 #: Validation forests for model selection: disjoint from the held-out ``HELD_OUT_SEED + i`` (i < 100).
 VALIDATION_SEED = 20_000
 
+#: Choice forests ``CHOICE_SEED + i`` (i < 100), disjoint from both: for choosing among settings whose checkpoints
+#: were chosen on the validation forests. A checkpoint's own validation score is the best of its run's history on
+#: those forests, so it is optimistic for that checkpoint; a setting measured otherwise (behind a filter it was not
+#: trained with, say) would be compared with it unfairly. The held-out forests stay for the final numbers.
+CHOICE_SEED = 30_000
+
 #: The observation of the fixed setting: the state vector plus ``GradientFeature``.
 FIXED_ENV: dict[str, Any] = {"grad_feature": True}
 
@@ -734,9 +740,13 @@ def selection_set(budget: dict, choices: list[dict], seeds: dict[str, list[int]]
     choice with the validation scores it was made from."""
     return {
         "validation_forests": {"first_seed": VALIDATION_SEED, "count": budget["select_forests"],
-                               "used_for": "every checkpoint, setting and algorithm choice"},
+                               "used_for": "every checkpoint, setting and algorithm choice"
+                               + (" not made on the choice forests" if "choice_forests" in budget else "")},
         "held_out_forests": {"first_seed": HELD_OUT_SEED, "count": budget["eval_forests"],
                              "used_for": "the final numbers only, measured once per policy"},
+        **({"choice_forests": {"first_seed": CHOICE_SEED, "count": budget["choice_forests"],
+                               "used_for": "choosing among settings whose checkpoints the validation forests chose"}}
+           if "choice_forests" in budget else {}),
         "training_seeds": {k: list(v) for k, v in seeds.items()},
         "choices": choices,
     }  # fmt: skip
@@ -853,16 +863,18 @@ def outcome_rows(runs: dict[str, list[dict]], **extra) -> list[dict]:
             for k, rs in runs.items() for r in rs]  # fmt: skip
 
 
-def filter_rows(settings: list[dict], filters: dict[str, Any], *, forests: int, validation_forests: int) -> list[dict]:
+def filter_rows(settings: list[dict], filters: dict[str, Any], *, forests: int, choice_forests: int) -> list[dict]:
     """Every trained policy of ``settings`` flown behind every filter of ``filters``, on the held-out forests (the
-    numbers) and on the validation forests (what chooses among them).
+    numbers) and on the choice forests (``CHOICE_SEED``: what chooses among them).
 
     ``settings``: ``{"setting", "runs", "obs_mode", "env_kwargs"}`` (the observation without a filter) and
     optionally ``"trained_env"`` (the options the runs were trained with, filter included, when not
     ``env_kwargs``); ``filters``: ``{name: SafetyFilter options or None}``. A policy flown as it was trained
-    reuses its run's own measurements (held-out result, validation history); any other pairing is measured once
-    and cached (``held_out_cached``). Each row holds the rates, ``intervention_rate`` / ``any_change_rate``,
-    ``validation_success`` and the full held-out result under ``heldout`` (per-forest outcomes for paired tests).
+    reuses its run's held-out result; any other pairing is measured once and cached (``held_out_cached``), and
+    every pairing on the choice forests, so that all rows are scored alike. Each row holds the rates,
+    ``intervention_rate`` / ``any_change_rate``, ``choice_success``, ``validation_success`` (the checkpoint's own
+    selection score, for a policy flown as it was trained; else None) and the full held-out result under
+    ``heldout`` (per-forest outcomes for paired tests).
     """
     rows = []
     for s in settings:
@@ -870,15 +882,15 @@ def filter_rows(settings: list[dict], filters: dict[str, Any], *, forests: int, 
         for r in s["runs"]:
             for name, shield in filters.items():
                 kw = s["env_kwargs"] if shield is None else {**s["env_kwargs"], "safety_filter": shield}
-                if kw == trained_env:
-                    held, val = r["heldout"], validation_score(r)
-                else:
-                    held = held_out_cached(r["run_dir"], obs_mode=s["obs_mode"], forests=forests, env_kwargs=kw)
-                    val = held_out_cached(r["run_dir"], obs_mode=s["obs_mode"], forests=validation_forests,
-                                          env_kwargs=kw, seed=VALIDATION_SEED)["success_rate"]  # fmt: skip
+                as_trained = kw == trained_env
+                held = r["heldout"] if as_trained else held_out_cached(r["run_dir"], obs_mode=s["obs_mode"],
+                                                                       forests=forests, env_kwargs=kw)  # fmt: skip
+                choice = held_out_cached(r["run_dir"], obs_mode=s["obs_mode"], forests=choice_forests, env_kwargs=kw,
+                                         seed=CHOICE_SEED)["success_rate"]  # fmt: skip
                 rows.append({"setting": s["setting"], "filter": name, "seed": r["seed"], **{m: held[m] for m in RATES},
                              "intervention_rate": held.get("filter_intervention_rate", 0.0),
-                             "any_change_rate": held.get("filter_any_rate", 0.0), "validation_success": float(val),
+                             "any_change_rate": held.get("filter_any_rate", 0.0), "choice_success": float(choice),
+                             "validation_success": validation_score(r) if as_trained else None,
                              "run_dir": r["run_dir"], "obs_mode": s["obs_mode"], "env_kwargs": kw,
                              "heldout": held})  # fmt: skip
     return rows
