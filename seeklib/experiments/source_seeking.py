@@ -897,11 +897,12 @@ def filter_rows(settings: list[dict], filters: dict[str, Any], *, forests: int, 
 
 
 def safety_filter_figure(filter_df, baseline: dict, searcher_filtered: dict, forests: int, filters: list[str]):
-    """Left: held-out success of every setting behind each filter (bars: mean over seeds, dots: seeds, the value
+    """Left: held-out success of every setting behind each filter (bars: mean over seeds, dots: seeds, the mean
     written above), with the scripted searcher alone and behind the same filter; right: how the rest failed."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import PercentFormatter
 
-    fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.6), layout="constrained")
     settings_order = list(dict.fromkeys(filter_df["setting"]))
     colors = dict(zip(filters, ("tab:gray", "tab:blue", "tab:green")))
     width = 0.27
@@ -914,25 +915,28 @@ def safety_filter_figure(filter_df, baseline: dict, searcher_filtered: dict, for
             mean = sel.success_rate.mean()
             axes[0].bar(x, mean, width, color=colors[name], label=name if i == 0 else None)
             axes[0].plot([x] * len(sel), sel.success_rate, "k.", ms=4)
-            axes[0].text(x, min(mean, 0.97) + 0.01, f"{100 * mean:.0f}", ha="center", va="bottom", fontsize=6)
+            top = max(mean, sel.success_rate.max())  # above the bar and its dots, so that a 0 % bar is read too
+            axes[0].text(x, top + 0.015, f"{100 * mean:.0f}", ha="center", va="bottom", fontsize=7)
             fail = sel[["collision_rate", "out_of_area_rate", "timeout_rate"]].mean()
             bottom = 0.0
             for kind, hatch in (("collision_rate", ""), ("out_of_area_rate", "//"), ("timeout_rate", "..")):
                 axes[1].bar(x, fail[kind], width, bottom=bottom, color=colors[name], hatch=hatch, edgecolor="k", lw=0.3)
                 bottom += fail[kind]
             if bottom > 0.3:  # beyond the panel's range: say how far
-                axes[1].text(x, 0.29, f"{bottom:.2f}", ha="center", va="top", fontsize=7, rotation=90, color="w")
+                axes[1].text(x, 0.29, f"{bottom:.0%}", ha="center", va="top", fontsize=7, rotation=90, color="w")
     for ax in axes:
         ax.set_xticks(range(len(settings_order)))
         ax.set_xticklabels([s.replace("TD3, ", "").replace(" + ", " +\n").replace(", trained", ",\ntrained")
                             for s in settings_order], fontsize=8)  # fmt: skip
+        ax.yaxis.set_major_formatter(PercentFormatter(1.0, decimals=0))
     axes[0].axhline(baseline["success_rate"], color="k", ls="--", lw=1, label="scripted searcher")
     axes[0].axhline(searcher_filtered["success_rate"], color="tab:red", ls=":", lw=1.2,
                     label="searcher + the same filter")  # fmt: skip
-    axes[0].set_ylabel(f"held-out success ({forests} forests, %)")
-    axes[0].set_ylim(0, 1.08)
-    axes[0].legend(fontsize=7, loc="lower right")
-    axes[1].set_ylabel("failure rate: collision / out of area (//) / timeout (..)")
+    axes[0].set_ylabel(f"held-out success ({forests} forests)")
+    axes[0].set_ylim(0, 1.12)
+    axes[0].set_yticks([0, 0.2, 0.4, 0.6, 0.8, 1.0])
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=5, fontsize=8)
+    axes[1].set_ylabel("failures: collision / out of area (//) / timeout (..)")
     axes[1].set_ylim(0, 0.3)
     axes[1].set_yticks([0, 0.1, 0.2, 0.3])
     return fig
