@@ -150,12 +150,6 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
     },
 }
 
-# A lesson split out of another reads the results file of the lesson it came from until it has run itself in
-# the report profile (its metrics were measured there, by the same code, before the split; the sidecar says so).
-# figures/04_presplit.json is lesson 04's results file from before the split, kept once 04_reward_shaping has
-# written its own (its sidecar still names the notebook, commit and profile that measured it).
-SPLIT_FROM: dict[str, str] = {"04_vision_and_safety": "04_presplit"}
-
 LESSON_TITLES: dict[str, str] = {
     "00_source_seeking_env": "The source-seeking world",
     "01_experience_replay": "Experience replay",
@@ -517,18 +511,8 @@ class ReportContext:
     def results(self, lesson: str) -> dict | None:
         stem = lesson_of(lesson)
         if stem not in self._results:
-            res = read_json(self.source / f"{stem}.json")
-            if res is None and stem in SPLIT_FROM:  # not run since the split: the numbers its parent measured
-                res = read_json(self.source / f"{SPLIT_FROM[stem]}.json")
-            self._results[stem] = res
+            self._results[stem] = read_json(self.source / f"{stem}.json")
         return self._results[stem]
-
-    def source_note(self, stem: str, provenance: str) -> str:
-        """Which file a lesson's numbers are read from and what made it, said plainly when it is not the lesson's."""
-        if stem in SPLIT_FROM and not (self.source / f"{stem}.json").exists():
-            return (f"`figures/{SPLIT_FROM[stem]}.json` ({provenance}): lesson {stem[:2]}'s results from before it "
-                    f"was split, as `{stem}` has not run in the report profile since")  # fmt: skip
-        return f"`figures/{stem}.json` ({provenance})"
 
     def value(self, lesson: str, name: str, key: str | None = None) -> Any:
         """The raw value of a required metric; ``key`` picks one entry of a per-task dict (``frames`` per game)."""
@@ -631,7 +615,7 @@ class ReportContext:
                 out.append(f"{spec['caption']}:\n\n" + head + "\n".join(lines))
         if not out:
             return "> *No results to show yet.*"
-        out.append(f"*From {self.source_note(stem, _provenance(res))}; every value it holds is in the appendix.*")
+        out.append(f"*From `figures/{stem}.json` ({_provenance(res)}); every value it holds is in the appendix.*")
         return "\n\n".join(out)
 
     def results_table(self, lesson: str) -> str:
@@ -662,7 +646,7 @@ class ReportContext:
             out.append("| metric | value |\n| --- | --- |\n" + "\n".join(rows))
         out += [f"**{name}**\n\n{table}" for name, table in nested]
         if res is not None:
-            out.append(f"*From {self.source_note(stem, _provenance(res))}.*")
+            out.append(f"*From `figures/{stem}.json` ({_provenance(res)}).*")
         return "\n\n".join(out)
 
     def provenance_table(self) -> str:
@@ -1266,9 +1250,7 @@ def check(root: Path | None = None, available: bool = False) -> tuple[list[str],
     for pt in sorted(fig_dir.glob("*.pt")):  # a lesson's saved policy (``seeklib.figures.save_policy``)
         problems += _sidecar_problems(pt.with_suffix(".json"), f"policy {pt.name}")
     for js in sorted(fig_dir.glob("*.json")):
-        if js.stem not in {*REQUIRED_METRICS, *SPLIT_FROM.values()} and not any(
-            js.with_suffix(x).exists() for x in (".png", ".gif", ".pt")
-        ):
+        if js.stem not in REQUIRED_METRICS and not any(js.with_suffix(x).exists() for x in (".png", ".gif", ".pt")):
             problems.append(
                 f"figures/{js.name}: neither a sidecar (no {js.stem}.png, .gif or .pt) nor a lesson's results"
             )

@@ -147,21 +147,6 @@ def test_two_lessons_of_one_number_each_show_their_own_figures(project):
     assert "### 04 — Cameras, what still fails, and a safety filter" in text and report.MISSING not in text
 
 
-def test_a_split_lesson_not_yet_run_reads_and_names_the_pre_split_results(project):
-    """04_vision_and_safety without a results file of its own reads the pre-split file, and says so by name."""
-    fig = full(project)
-    own = json.loads((fig / "04_vision_and_safety.json").read_text())
-    (fig / "04_vision_and_safety.json").unlink()
-    (fig / f"{report.SPLIT_FROM['04_vision_and_safety']}.json").write_text(json.dumps(own))
-    ctx = report.ReportContext(fig, "../figures")
-    assert ctx.results("04_vision_and_safety") == own
-    table = ctx.results_table("04_vision_and_safety")
-    assert f"`figures/{report.SPLIT_FROM['04_vision_and_safety']}.json`" in table and "before it was split" in table
-    assert "figures/04_vision_and_safety.json" not in table
-    problems, _ = report.check(project, available=True)
-    assert not [p for p in problems if "presplit" in p or "neither a sidecar" in p], problems
-
-
 def test_missing_metric_renders_not_measured_and_fails(project):
     fig = full(project)
     write_lesson(fig, "05_d3qn_atari", drop="pong_eval_return")
