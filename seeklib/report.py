@@ -634,9 +634,7 @@ class ReportContext:
             if name in required or _local_path(v):
                 continue
             if is_table(v):
-                table = table_markdown(v)
-                if table and not _empty_table(table):
-                    nested.append((name, table))
+                nested += _sub_tables(name, v)
             elif _cell(name, v) != "—":
                 rows.append(f"| {name} | {_cell(name, v)} |")
         if not rows and not nested:
@@ -823,10 +821,19 @@ def _cell(column: str, v: Any, pct: bool = False) -> str:
         return ", ".join("—" if x is None else _cell(column, x, pct) for x in v)
     if column == "seeds" or column.endswith("_seeds"):
         kind = "seeds"
+    elif isinstance(v, dict) and v and all(_flat(x) for x in v.values()):  # a record: "count: 20; used_for: ..."
+        rate = pct or _is_rate(column)
+        return "; ".join(f"{k}: {_cell(k, x, rate)}" for k, x in v.items())
     else:
-        kind = "pct" if (pct or _is_rate(column)) and is_number(v) and 0 <= v <= 1 else "num"
+        values = v if isinstance(v, list) and v and all(map(is_number, v)) else [v]  # one number, or one per seed
+        kind = "pct" if (pct or _is_rate(column)) and all(is_number(x) and 0 <= x <= 1 for x in values) else "num"
     text = format_value(v, kind)
     return "—" if text is None else text.replace("|", "\\|")
+
+
+def _flat(v: Any) -> bool:
+    """A value that prints in one cell: a number, a text, a yes/no, or a list of numbers."""
+    return isinstance(v, (bool, str)) or is_number(v) or (isinstance(v, list) and all(map(is_number, v)))
 
 
 def _is_float(text: str) -> bool:
@@ -901,6 +908,21 @@ def is_table(v: Any) -> bool:
     if isinstance(v, list):
         return bool(v) and all(isinstance(r, dict) for r in v)
     return isinstance(v, dict) and bool(v) and scalar_of(v) is None
+
+
+def _sub_tables(name: str, v: Any) -> list[tuple[str, str]]:
+    """``(title, Markdown)`` for a table-like metric: one table, or, for a record whose entries are tables of
+    their own (``selection``: its forest sets and its list of choices), its one-cell entries and then each such
+    entry as a table titled ``name · entry``."""
+    inner = {k: x for k, x in v.items() if is_table(x) and _cell(k, x) == "—"} if isinstance(v, dict) else {}
+    if not inner or all(isinstance(x, dict) for x in v.values()):
+        table = table_markdown(v)
+        return [(name, table)] if table and not _empty_table(table) else []
+    rest = [f"| {k} | {_cell(k, x)} |" for k, x in v.items() if k not in inner]
+    out = [(name, "\n".join(["| | value |", "| --- | --- |", *rest]))] if rest else []
+    for k, x in inner.items():
+        out += _sub_tables(f"{name} · {k}", x)
+    return out
 
 
 def table_markdown(v: Any, pct: bool = False) -> str | None:

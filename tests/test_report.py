@@ -338,3 +338,21 @@ def test_the_report_says_which_seeds_an_atari_score_is_a_mean_over(project):
         in text
     )
     assert "| PongNoFrameskip-v4 | D3QN | 123.4 (1 of 3 seeds) |" in text  # the comparison table says it too
+
+
+def test_a_record_of_tables_prints_each_part_not_dashes():
+    """``selection`` (forest sets, seeds, a list of choices) prints every part: records in one cell, the list
+    of choices as a table of its own, seeds as seeds, per-seed rates as percentages."""
+    selection = {
+        "validation_forests": {"first_seed": 20_000, "count": 20, "used_for": "every choice"},
+        "training_seeds": {"variants": [0, 1, 2]},
+        "choices": [{"what": "lr", "chosen": "1e-3", "validation_success": {"1e-3": [0.4, 0.5, 0.6], "1e-4": 0.1}}],
+    }
+    (title, record), (sub, choices) = report._sub_tables("selection", selection)
+    assert (title, sub) == ("selection", "selection · choices")
+    assert "| validation_forests | first_seed: 20,000; count: 20; used_for: every choice |" in record
+    assert "| training_seeds | variants: 3 seeds (0, 1, 2) |" in record
+    assert "1e-3: 50 % ± 10 % (n = 3); 1e-4: 10 %" in choices and "—" not in choices
+    assert report._sub_tables("t", {"a": {"x": 1.0}, "b": {"x": 2.0}}) == [
+        ("t", report.table_markdown({"a": {"x": 1.0}, "b": {"x": 2.0}}))
+    ]  # a table of rows stays one table
