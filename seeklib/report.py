@@ -918,11 +918,16 @@ def _sub_tables(name: str, v: Any) -> list[tuple[str, str]]:
     if not inner or all(isinstance(x, dict) for x in v.values()):
         table = table_markdown(v)
         return [(name, table)] if table and not _empty_table(table) else []
-    rest = [f"| {k} | {_cell(k, x)} |" for k, x in v.items() if k not in inner]
-    out = [(name, "\n".join(["| | value |", "| --- | --- |", *rest]))] if rest else []
+    rest = {k: x for k, x in v.items() if k not in inner}
+    out = [(name, _value_table(rest))] if rest else []  # one cell each, even where every entry is a record
     for k, x in inner.items():
         out += _sub_tables(f"{name} · {k}", x)
     return out
+
+
+def _value_table(v: dict, pct: bool = False) -> str:
+    """``{row: value}`` as a two-column Markdown table, each value in one cell (``_cell``)."""
+    return "\n".join(["| | value |", "| --- | --- |"] + [f"| {k} | {_cell(k, x, pct)} |" for k, x in v.items()])
 
 
 def table_markdown(v: Any, pct: bool = False) -> str | None:
@@ -937,7 +942,7 @@ def table_markdown(v: Any, pct: bool = False) -> str | None:
     elif all(isinstance(x, dict) for x in v.values()):
         rows, first = list(v.items()), ""
     else:
-        return "\n".join(["| | value |", "| --- | --- |"] + [f"| {k} | {_cell(k, x, pct)} |" for k, x in v.items()])
+        return _value_table(v, pct)
     cols: list[str] = []
     for _, r in rows:
         cols += [c for c in r if c not in cols]
