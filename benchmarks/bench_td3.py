@@ -198,7 +198,8 @@ class StackedLoop:
         self.moving = list(range(len(agents)))
 
     def run(self, n: int) -> tuple[float, float]:
-        agents, cfg = self.stack.agents, self.stack.config
+        agents = self.stack.agents
+        cfg = agents[0].config  # one config for every seed (SeedStack.check)
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             for k, (agent, env) in enumerate(zip(agents, self.envs)):

@@ -52,6 +52,30 @@ def test_grid_caches_finished_runs(tmp_path):
     assert per_seed == pytest.approx(expected) and mean == pytest.approx(np.mean(expected))
 
 
+def test_grid_until_trains_a_first_part_that_a_later_call_continues(tmp_path):
+    """``until``: a run stops at that step with its checkpoint, not finished; a call without it continues, and the
+    two parts give the uninterrupted run's evaluations, row for row (DQN's replay, its RNGs, its counters kept)."""
+    import csv
+
+    spec = RunSpec("part", "dqn", "CartPole-v1", 0, 400, {"learning_starts": 50}, eval_every=100, eval_episodes=1)
+    run_dir = tmp_path / "split" / spec.run_name
+    run_grid([spec], tmp_path / "split", progress=False, until=200)
+    assert not is_done(spec, run_dir) and (run_dir / "checkpoint.pt").exists()
+    with (run_dir / "eval.csv").open(newline="") as f:
+        assert [int(r["step"]) for r in csv.DictReader(f)] == [100, 200]
+    run_grid([spec], tmp_path / "split", progress=False)  # the rest
+    run_grid([spec], tmp_path / "whole", progress=False)
+    assert is_done(spec, run_dir)
+
+    def evals(d):
+        with (d / spec.run_name / "eval.csv").open(newline="") as f:
+            return [(r["step"], r["eval_return_mean"]) for r in csv.DictReader(f)]
+
+    assert evals(tmp_path / "split") == evals(tmp_path / "whole") and len(evals(tmp_path / "whole")) == 4
+    with pytest.raises(ValueError, match="until must be a step >= 1"):
+        run_grid([spec], tmp_path / "bad", progress=False, until=0)
+
+
 @pytest.mark.slow  # two worker processes start (torch, pybullet): about 30 s on a loaded 2-core machine
 def test_lesson_04_runs_through_the_executor_match_the_serial_path(tmp_path):
     """Issue 18: lesson 04's runs go through ``get_executor()``; two worker processes give, number for number,

@@ -87,10 +87,10 @@ def test_a_failed_run_is_reported_and_the_sweep_exits_1(tmp_path, capsys, monkey
 
     real_run_one = grid.run_one
 
-    def run_one(spec, run_dir):
+    def run_one(spec, run_dir, until=None):
         if spec.seed == 1:
             raise RuntimeError("the node ran out of disk")
-        return real_run_one(spec, run_dir)
+        return real_run_one(spec, run_dir, until=until)
 
     monkeypatch.setattr(grid, "run_one", run_one)
     assert sweep.main([*TINY, "--seeds", "0", "1", "--run_root", str(tmp_path)]) == 1

@@ -83,8 +83,12 @@ def _key(spec: RunSpec) -> str:
     return json.dumps(d, sort_keys=True, default=str)
 
 
-def run_one(spec: RunSpec, run_dir: str | Path) -> str:
+def run_one(spec: RunSpec, run_dir: str | Path, until: int | None = None) -> str:
     """Train one spec into ``run_dir`` on one thread (so two runs share two cores without thrashing).
+
+    ``until``: stop at that step (a checkpoint is written there) and leave the run resumable, not finished, when
+    it is short of ``spec.total_steps``: the first part of a long run now, the rest by a later call. It does not
+    change the spec, so the run directory and what the run computes are those of the whole run.
 
     Resumes from ``run_dir/checkpoint.pt`` when ``run_dir/spec.json`` says that checkpoint belongs to this very
     spec; otherwise starts afresh (a stale checkpoint of another spec is removed first, so it is never resumed).
@@ -108,6 +112,8 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
             path.unlink(missing_ok=True)
         write_text_atomic(started, key)
     kill_at = spec.kill_once_at_step if not (run_dir / "killed_once").exists() else None
+    _check_until(until)
+    stop_at = min((s for s in (kill_at, until) if s is not None), default=None)
 
     if spec.algo == "d3qn":  # the vectorised ALE loop of its own, as the CLI runs it
         from seeklib.agents import agent_classes
@@ -125,7 +131,7 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
             eval_episodes=spec.eval_episodes,
             resume=resume,
             progress=False,
-            _stop_at=kill_at,
+            _stop_at=stop_at,
             **spec.loop_kwargs,
         )
     else:
@@ -150,13 +156,16 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
             save_buffer=True,  # a resumed run continues with its replay buffer, as an uninterrupted one would
             log_every=min(1_000, max(50, spec.total_steps // 50)),
             extra_config={"env_name": spec.env_id, "grid_name": spec.name},
-            _stop_at=kill_at,
+            _stop_at=stop_at,
             **spec.loop_kwargs,
         )
-    if kill_at is not None:  # rows past the last checkpoint are on disk now: die as a killed worker would
+    reached = int(result.get("step", spec.total_steps))
+    if kill_at is not None and reached >= kill_at:  # rows past the last checkpoint are on disk: die as if killed
         (run_dir / "killed_once").write_text(str(kill_at))
         os.kill(os.getpid(), signal.SIGKILL)
-    if int(result.get("step", spec.total_steps)) < spec.total_steps:  # stopped by a signal: resumable, not done
+    if until is not None and until <= reached < spec.total_steps:  # its first part, as asked: resumable
+        return str(run_dir)
+    if reached < spec.total_steps:  # stopped by a signal: resumable, not done
         raise RuntimeError(
             f"{spec.run_name} stopped at step {result['step']} of {spec.total_steps} (signal {result.get('signum')}); "
             "its checkpoint is kept: run the grid again to resume it"
@@ -166,14 +175,19 @@ def run_one(spec: RunSpec, run_dir: str | Path) -> str:
     return str(run_dir)
 
 
-def _run_under(spec: RunSpec, root: str) -> str:
+def _check_until(until: int | None) -> None:
+    if until is not None and (isinstance(until, bool) or not isinstance(until, int) or until < 1):
+        raise ValueError(f"until must be a step >= 1 (or None for the whole run), got {until!r}")
+
+
+def _run_under(spec: RunSpec, root: str, until: int | None = None) -> str:
     """``run_one`` into ``root/<run_name>``, leaving the traceback in ``error.txt`` there if it raises."""
     import traceback
 
     run_dir = Path(root) / spec.run_name
     (run_dir / "error.txt").unlink(missing_ok=True)
     try:
-        return run_one(spec, run_dir)
+        return run_one(spec, run_dir, until=until)
     except Exception:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "error.txt").write_text(f"{spec!r}\n\n{traceback.format_exc()}")
@@ -191,13 +205,15 @@ def run_specs(
     executor: Executor | None = None,
     progress: bool = True,
     on_result=None,
+    until: int | None = None,
 ) -> list[RunResult]:
     """Every spec's ``RunResult`` in order (``status`` ok / failed / cached); failures are returned, not raised.
 
     Specs already finished under ``root`` are ``cached`` and not started; the rest go to ``executor`` (default:
     ``get_executor()``, the settings' backend), which prints its one line first. ``on_result(result)`` is called
-    as each run finishes (cached ones first).
+    as each run finishes (cached ones first). ``until``: train each run only up to that step (``run_one``).
     """
+    _check_until(until)
     specs = _unique(specs)
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -224,7 +240,7 @@ def run_specs(
             if on_result is not None:
                 on_result(result)
 
-        done = executor.map(functools.partial(_run_under, root=where), [specs[i] for i in todo], finished)
+        done = executor.map(functools.partial(_run_under, root=where, until=until), [specs[i] for i in todo], finished)
         bar.close()
         results.update(zip(todo, done))
     return [results[i] for i in range(len(specs))]
@@ -241,7 +257,12 @@ def _unique(specs: list[RunSpec]) -> list[RunSpec]:
 
 
 def run_grid(
-    specs: list[RunSpec], root: str | Path, workers: int = 1, progress: bool = True, backend: str | None = None
+    specs: list[RunSpec],
+    root: str | Path,
+    workers: int = 1,
+    progress: bool = True,
+    backend: str | None = None,
+    until: int | None = None,
 ) -> dict[str, list[Path]]:
     """Train every spec not already finished under ``root``; returns ``{name: [run_dir per seed]}``.
 
@@ -249,10 +270,12 @@ def run_grid(
     ``backend`` (default ``$SEEKLIB_BACKEND``, else ``local``) picks where: on ``ray`` the cluster's free CPUs
     decide how many run at once and ``workers``, sized for one machine, is not used. A run that fails does not
     stop the others; once all have finished, ``RunFailedError`` lists every failure with its spec and error.
+    ``until``: train every run only up to that step now and leave it resumable (e.g. the first 300k steps of
+    1M-step runs in one sitting); a later call without it continues each from there.
     """
     name = backend_setting(backend)
     executor = get_executor(name, workers=workers if name == "local" else None)
-    results = run_specs(specs, root, executor, progress=progress)
+    results = run_specs(specs, root, executor, progress=progress, until=until)
     failures = [r for r in results if r.status == "failed"]
     if failures:
         raise RunFailedError(failures, total=len(results))
