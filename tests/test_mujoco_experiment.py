@@ -55,6 +55,11 @@ def test_bias_curve_is_cached_by_everything_it_computes(tmp_path, monkeypatch):
     monkeypatch.setattr(seeklib.train, "train", lambda *a, **k: pytest.fail("a cached curve was trained again"))
     again = xp.bias_curve(xp.BIAS_VARIANTS["td3"], cache_dir=tmp_path, **kw)
     assert again.equals(first) or (again.to_numpy() == first.to_numpy()).all()
+    # cached_only: the curve on disk, and None for one never computed (nothing is trained either way)
+    assert xp.bias_curve(xp.BIAS_VARIANTS["td3"], cache_dir=tmp_path, cached_only=True, **kw).equals(again)
+    assert xp.bias_curve(xp.BIAS_VARIANTS["ddpg"], cache_dir=tmp_path, cached_only=True, **kw) is None
+    with pytest.raises(ValueError, match="needs the cache_dir"):
+        xp.bias_curve(xp.BIAS_VARIANTS["ddpg"], cached_only=True, **kw)
     monkeypatch.undo()
     xp.bias_curve(xp.BIAS_VARIANTS["ddpg"], cache_dir=tmp_path, **kw)
     assert len(list(tmp_path.glob("bias_s0-*.csv"))) == 2

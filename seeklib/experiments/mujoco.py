@@ -46,15 +46,19 @@ def bias_curve(
     episodes: int,
     env_id: str = "Hopper-v5",
     cache_dir: str | Path | None = None,
+    cached_only: bool = False,
     **config: Any,
-) -> pd.DataFrame:
+) -> pd.DataFrame | None:
     """Train TD3 with ``overrides`` (and ``config``) for ``total_steps`` and, every ``every`` steps once it has
     learned, measure its critic against the true return (``value_estimate_bias`` over ``episodes`` noise-free
     episodes). One row per measurement: ``step``, ``q_estimate``, ``mc_return``, ``bias``, ``states``.
 
     ``cache_dir``: keep the rows in ``cache_dir/bias_s<seed>-<hash>.csv``, named by everything the curve computes
     (``seeklib.runs.spec_hash``, the agent's version included), and read them from there when asked again, so a
-    lesson re-executed costs its plots only."""
+    lesson re-executed costs its plots only.
+
+    ``cached_only``: train nothing; the cached curve, or ``None`` where there is none (a lesson that only reads
+    what is on disk)."""
     import gymnasium as gym
 
     from seeklib.agents import agent_version
@@ -69,6 +73,10 @@ def bias_curve(
         cached = Path(cache_dir) / f"bias_s{seed}-{spec_hash(spec)}.csv"
         if cached.exists():
             return pd.read_csv(cached)
+    if cached_only:
+        if cache_dir is None:
+            raise ValueError("cached_only=True needs the cache_dir to read the curve from")
+        return None
 
     env, eval_env = gym.make(env_id), gym.make(env_id)
     agent = TD3Agent(env.observation_space, env.action_space, TD3Config(**config, **overrides), device="cpu", seed=seed)
