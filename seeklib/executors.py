@@ -25,10 +25,12 @@ from __future__ import annotations
 
 import math
 import os
+import signal
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -91,6 +93,44 @@ def _died(item: Any, why: str) -> RunResult:
     return RunResult(item, "failed", error=f"worker died: {why}")
 
 
+class _ForwardedStop:
+    """While a pool runs: SIGTERM / SIGINT to this process go on to every worker (each run checkpoints and stops,
+    as it would alone: ``seeklib.train``'s ``GracefulStop``), and no further run starts. Without this, a signal
+    to the parent ended it and left its workers training on, orphaned -- and a restarted grid then trained the
+    same run directory twice at once. The previous handlers come back on exit; outside the main thread
+    (where Python installs no handlers) it does nothing."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self.pool: ProcessPoolExecutor | None = None
+        self._old: dict = {}
+
+    def _handler(self, signum, frame):  # noqa: ARG002
+        self.signum = signum
+        for pid in self._workers():
+            try:
+                os.kill(pid, signum)
+            except ProcessLookupError:
+                pass
+
+    def _workers(self) -> list[int]:
+        procs = getattr(self.pool, "_processes", None) or {}  # ProcessPoolExecutor's {pid: Process}
+        return list(procs)
+
+    def __enter__(self) -> _ForwardedStop:
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, old in self._old.items():
+            signal.signal(s, old)
+        self._old.clear()
+
+
 class LocalExecutor:
     """This machine: the runs one after another in this process (``workers=1``) or in ``workers`` processes.
 
@@ -128,26 +168,52 @@ class LocalExecutor:
 
         os.environ.update({"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})  # inherited by the spawned workers
         attempts = [0] * len(items)
-        pending = list(range(len(items)))
-        while pending:
-            pool = ProcessPoolExecutor(max_workers=min(self.workers, len(pending)), mp_context=get_context("spawn"))
-            with pool:
-                futures = {pool.submit(_guarded, fn, items[i]): i for i in pending}
-                pending = []
-                for i in futures.values():
-                    attempts[i] += 1
-                for fut in as_completed(futures):
-                    i = futures[fut]
-                    try:
-                        finish(i, _result(items[i], fut.result()))
-                    except BrokenProcessPool as err:  # a worker died; the pool takes every unfinished run with it
-                        if attempts[i] <= self.max_retries:
-                            pending.append(i)
-                        else:
-                            finish(i, _died(items[i], f"{err} (after {attempts[i]} attempts)"))
-                    except Exception as err:  # e.g. a result that does not unpickle
-                        finish(i, _died(items[i], f"{type(err).__name__}: {err}"))
-            pending.sort()
+        queue = list(range(len(items)))
+        with _ForwardedStop() as stop:
+            while queue and not stop.signum:
+                pool = ProcessPoolExecutor(max_workers=min(self.workers, len(queue)), mp_context=get_context("spawn"))
+                stop.pool = pool
+                with pool:
+                    # at most `workers` runs submitted at once: a run never waits queued inside the pool, so after a
+                    # stop signal no run starts that the signal did not reach
+                    inflight: dict = {}
+                    while queue or inflight:
+                        while queue and len(inflight) < self.workers and not stop.signum:
+                            i = queue.pop(0)
+                            attempts[i] += 1
+                            inflight[pool.submit(_guarded, fn, items[i])] = i
+                        if not inflight:
+                            break
+                        done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                        broken = False
+                        for fut in done:
+                            i = inflight.pop(fut)
+                            try:
+                                finish(i, _result(items[i], fut.result()))
+                            except BrokenProcessPool as err:  # a worker died; the pool takes every run with it
+                                broken = True
+                                if attempts[i] <= self.max_retries and not stop.signum:
+                                    queue.append(i)
+                                else:
+                                    finish(i, _died(items[i], f"{err} (after {attempts[i]} attempts)"))
+                            except Exception as err:  # e.g. a result that does not unpickle
+                                finish(i, _died(items[i], f"{type(err).__name__}: {err}"))
+                        if broken:  # the rest of this pool's runs fail the same way: collect them, start afresh
+                            for fut, i in inflight.items():
+                                try:
+                                    finish(i, _result(items[i], fut.result()))
+                                except Exception as err:
+                                    if attempts[i] <= self.max_retries and not stop.signum:
+                                        queue.append(i)
+                                    else:
+                                        finish(i, _died(items[i], f"{err} (after {attempts[i]} attempts)"))
+                            inflight.clear()
+                            break
+                queue.sort()
+        if stop.signum:  # every run the signal reached has checkpointed and stopped; end as the signal asks
+            if stop.signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            raise SystemExit(128 + stop.signum)
         return results  # type: ignore[return-value]
 
 

@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -232,3 +233,64 @@ class GracefulStop:
         for s, old in self._old.items():
             signal.signal(s, old)
         self._old.clear()
+
+
+# ---- one process per run directory --------------------------------------------------------------------------
+try:  # POSIX; elsewhere a run directory is not locked
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None
+
+_HELD: dict[Path, list] = {}  # resolved run directory -> [its open .lock file, how many holders in this process]
+_HELD_LOCK = threading.Lock()
+
+
+class RunDirBusyError(RuntimeError):
+    """Another process is training this run directory."""
+
+
+@contextlib.contextmanager
+def exclusive_run_dir(run_dir: str | Path | None):
+    """Hold ``run_dir`` for this process while it trains there: a second process asking for it (a grid started
+    again while the first one's workers still train, two notebooks on one run root) gets ``RunDirBusyError``
+    naming the holder, instead of both appending to the same CSVs and overwriting each other's checkpoints.
+
+    An advisory ``flock`` on ``run_dir/.lock``, so the operating system lets go of it when its process ends in any
+    way (SIGKILL included): a stale lock never blocks a resume. Re-entrant within a process (``run_one`` holds it
+    around ``train``, which holds it too). ``None`` holds nothing.
+    """
+    if run_dir is None or fcntl is None:
+        yield
+        return
+    path = Path(run_dir).resolve()
+    with _HELD_LOCK:
+        if path in _HELD:
+            _HELD[path][1] += 1
+        else:
+            path.mkdir(parents=True, exist_ok=True)
+            f = (path / ".lock").open("a+")
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.seek(0)
+                holder = f.read().strip() or "a process"
+                f.close()
+                raise RunDirBusyError(
+                    f"{path} is being trained by {holder}; wait for it to finish or stop it (SIGTERM checkpoints "
+                    "it), then run again to resume"
+                ) from None
+            f.seek(0)
+            f.truncate()
+            f.write(f"pid {os.getpid()} on {platform.node()}\n")
+            f.flush()
+            _HELD[path] = [f, 1]
+    try:
+        yield
+    finally:
+        with _HELD_LOCK:
+            held = _HELD[path]
+            held[1] -= 1
+            if held[1] == 0:
+                fcntl.flock(held[0], fcntl.LOCK_UN)
+                held[0].close()
+                del _HELD[path]

@@ -24,6 +24,8 @@ checkpoint are dropped (never logged), and rows logged after the checkpoint are 
 
 from __future__ import annotations
 
+import functools
+import inspect
 import json
 import random
 import signal
@@ -205,6 +207,22 @@ def _buffer(agent):
     return getattr(agent, "buffer", None)
 
 
+def _holding_its_run_dir(fn):
+    """``fn`` run while this process holds its ``run_dir`` argument (``seeklib.runs.exclusive_run_dir``): two
+    processes never train one run directory at once."""
+    signature = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def holding(*args, **kwargs):
+        from seeklib.runs import exclusive_run_dir
+
+        with exclusive_run_dir(signature.bind(*args, **kwargs).arguments.get("run_dir")):
+            return fn(*args, **kwargs)
+
+    return holding
+
+
+@_holding_its_run_dir
 def train(
     agent,
     make_env: Callable[..., gym.Env] | str,

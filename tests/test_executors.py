@@ -165,3 +165,39 @@ def test_a_killed_worker_resumes_to_full_length(request, tmp_path, backend):
     for log in ("progress.csv", "eval.csv"):  # up to the checkpoint the run is the uninterrupted one, row for row
         before = [r for r in rows(run_dir / log) if int(r["step"]) <= 1_000]
         assert before == [r for r in rows(ref_dir / log) if int(r["step"]) <= 1_000]
+
+
+GRID_UNTIL_SIGNAL = """
+import sys
+from seeklib.experiments.grid import RunSpec, run_grid
+specs = [RunSpec("long", "dqn", "CartPole-v1", s, 200_000, {"learning_starts": 200, "train_freq": 4},
+                 eval_every=500, eval_episodes=1) for s in (0, 1, 2)]
+run_grid(specs, sys.argv[1], workers=2, progress=False)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_sigterm_to_a_grid_stops_its_workers_after_their_checkpoints(tmp_path):
+    """SIGTERM to the process running a grid reaches its workers: each run checkpoints and stops, no queued run
+    starts, and the grid's process ends (143). Before, the parent died alone and its workers trained on, orphaned
+    (a restarted grid then trained one run directory twice at once)."""
+    import signal
+    import time
+
+    from seeklib.runs import exclusive_run_dir
+
+    grid = subprocess.Popen([sys.executable, "-c", GRID_UNTIL_SIGNAL, str(tmp_path)])
+    started = [tmp_path / f"long__seed{s}" / "checkpoint.pt" for s in (0, 1)]
+    deadline = time.time() + 150
+    while not all(p.exists() for p in started) and time.time() < deadline:  # both workers past a checkpoint
+        time.sleep(0.5)
+    assert all(p.exists() for p in started), "the workers did not start training"
+    grid.send_signal(signal.SIGTERM)
+    assert grid.wait(timeout=60) == 128 + signal.SIGTERM
+    for s in (0, 1):  # each worker has let go of its run: its process is gone
+        with exclusive_run_dir(tmp_path / f"long__seed{s}"):
+            pass
+        evals = [int(r["step"]) for r in rows(tmp_path / f"long__seed{s}" / "eval.csv")]
+        assert 0 < evals[-1] < 200_000
+    assert not (tmp_path / "long__seed2").exists()  # the third run never started

@@ -223,3 +223,39 @@ def test_loading_a_finished_run_keeps_the_provenance_of_the_commit_that_trained_
           eval_every=10**9, progress=False, resume=True)  # fmt: skip
     continued = json.loads((tmp_path / "provenance.json").read_text())  # trains on: the commit that continued it
     assert (continued["git_commit"], continued["step"], continued["resumes"]) == ("b" * 40, 40, 1)
+
+
+HOLD = """
+import sys, time
+from seeklib.runs import exclusive_run_dir
+with exclusive_run_dir(sys.argv[1]):
+    print("holding", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_one_process_per_run_directory(tmp_path):
+    """While another process holds a run directory, ``train`` there refuses, naming the holder, and touches none of
+    its files; the lock is the operating system's, so it is gone once its holder dies (SIGKILL included)."""
+    import subprocess
+    import sys
+
+    from seeklib.runs import RunDirBusyError, exclusive_run_dir
+    from seeklib.train import train
+
+    run_dir = tmp_path / "run"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(run_dir)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "holding"
+        env = gym.make("CartPole-v1")
+        agent = make_agent("dqn", env.observation_space, env.action_space, learning_starts=10)
+        with pytest.raises(RunDirBusyError, match=f"being trained by pid {holder.pid} on"):
+            train(agent, "CartPole-v1", 50, run_dir, eval_every=0, progress=False)
+        assert sorted(p.name for p in run_dir.iterdir()) == [".lock"]  # no config, no CSV, no checkpoint written
+    finally:
+        holder.kill()
+        holder.wait()
+    with exclusive_run_dir(run_dir), exclusive_run_dir(run_dir):  # free again; re-entrant within a process
+        pass
+    train(agent, "CartPole-v1", 50, run_dir, eval_every=0, progress=False)
+    assert (run_dir / "checkpoint.pt").exists()

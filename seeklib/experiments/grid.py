@@ -24,7 +24,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from seeklib.executors import Executor, RunFailedError, RunResult, backend_setting, get_executor
-from seeklib.runs import write_text_atomic
+from seeklib.runs import exclusive_run_dir, write_text_atomic
 
 
 @dataclass
@@ -97,12 +97,16 @@ def run_one(spec: RunSpec, run_dir: str | Path, until: int | None = None) -> str
     """
     import torch
 
+    torch.set_num_threads(1)
+    with exclusive_run_dir(run_dir):  # before its files are touched: a second process gets RunDirBusyError
+        return _run_one(spec, Path(run_dir), until)
+
+
+def _run_one(spec: RunSpec, run_dir: Path, until: int | None) -> str:
     import seeklib  # noqa: F401  (registers environments in a fresh worker process)
     from seeklib.envs import make_env
 
-    torch.set_num_threads(1)
     start = time.time()
-    run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     key, started = _key(spec), run_dir / "spec.json"
     resume = started.exists() and started.read_text() == key and (run_dir / "checkpoint.pt").exists()
