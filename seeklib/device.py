@@ -29,7 +29,9 @@ def native_bf16(device: torch.device) -> bool:
     """True where bf16 matmuls/convolutions run in hardware: CUDA, or a CPU with AVX-512-BF16 or AMX.
 
     Measured on an AVX2-only EPYC: the D3QN batch-32 update took ~5x longer under bf16 autocast than in fp32
-    (emulated bf16); on AMX CPUs it is ~2x faster.
+    (emulated bf16). On an AVX-512-BF16 EPYC (Zen 4, no AMX), one thread: a 256x256 product 2.0x fp32's speed, the
+    Nature CNN's forward and backward at batch 32 1.9-2.2x (16.6 against 31-37 ms), one TD3 seed's whole loop 1.26x
+    (``benchmarks/results/bench_td3.txt``).
     """
     if device.type == "cuda":
         return True
