@@ -169,6 +169,22 @@ class LocalExecutor:
         os.environ.update({"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})  # inherited by the spawned workers
         attempts = [0] * len(items)
         queue = list(range(len(items)))
+
+        def collect(fut, i: int) -> bool:
+            """Record a finished future's result; False when its worker died (retried unless out of attempts or
+            stopping)."""
+            try:
+                finish(i, _result(items[i], fut.result()))
+            except BrokenProcessPool as err:
+                if attempts[i] <= self.max_retries and not stop.signum:
+                    queue.append(i)
+                else:
+                    finish(i, _died(items[i], f"{err} (after {attempts[i]} attempts)"))
+                return False
+            except Exception as err:  # e.g. a result that does not unpickle
+                finish(i, _died(items[i], f"{type(err).__name__}: {err}"))
+            return True
+
         with _ForwardedStop() as stop:
             while queue and not stop.signum:
                 pool = ProcessPoolExecutor(max_workers=min(self.workers, len(queue)), mp_context=get_context("spawn"))
@@ -185,28 +201,10 @@ class LocalExecutor:
                         if not inflight:
                             break
                         done, _ = wait(inflight, return_when=FIRST_COMPLETED)
-                        broken = False
-                        for fut in done:
-                            i = inflight.pop(fut)
-                            try:
-                                finish(i, _result(items[i], fut.result()))
-                            except BrokenProcessPool as err:  # a worker died; the pool takes every run with it
-                                broken = True
-                                if attempts[i] <= self.max_retries and not stop.signum:
-                                    queue.append(i)
-                                else:
-                                    finish(i, _died(items[i], f"{err} (after {attempts[i]} attempts)"))
-                            except Exception as err:  # e.g. a result that does not unpickle
-                                finish(i, _died(items[i], f"{type(err).__name__}: {err}"))
-                        if broken:  # the rest of this pool's runs fail the same way: collect them, start afresh
+                        if not all([collect(fut, inflight.pop(fut)) for fut in done]):
+                            # a worker died and the pool takes every run with it: collect the rest, start afresh
                             for fut, i in inflight.items():
-                                try:
-                                    finish(i, _result(items[i], fut.result()))
-                                except Exception as err:
-                                    if attempts[i] <= self.max_retries and not stop.signum:
-                                        queue.append(i)
-                                    else:
-                                        finish(i, _died(items[i], f"{err} (after {attempts[i]} attempts)"))
+                                collect(fut, i)
                             inflight.clear()
                             break
                 queue.sort()
