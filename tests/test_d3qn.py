@@ -355,6 +355,10 @@ def test_committed_atari_policy_reloads_and_scores_what_its_sidecar_says(short):
         pytest.skip(f"no committed 05_{short}_policy yet (lesson 05's report runs are not all finished)")
     meta = json.loads((fig / f"05_{short}_policy.json").read_text())["metrics"]
     agent = seeklib.load_agent(fig / f"05_{short}_policy.pt", device="cpu")
+    # the sidecar's score was measured in fp32 (precision "auto" on an AVX2 CPU); on a CPU with native bf16, "auto"
+    # acts under bf16 autocast, and a greedy policy's near-tied actions flip (Breakout: 32.3 against 44.0 on an
+    # AVX512-BF16 EPYC), so the rescore is checked in the precision it was measured in
+    agent.bf16 = False
     game = meta["run"].split("__")[0]
     score = evaluate_atari(agent, game, meta["episodes"], seed=meta["eval_seed"], epsilon=meta["eval_epsilon"])
     assert abs(score["eval_return_mean"] - meta["rescore"]["eval_return_mean"]) <= 2.0
