@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -35,6 +34,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any
+
+from seeklib.runs import GracefulStop
 
 BACKENDS = ("local", "ray")
 DEFAULT_MAX_RETRIES = 3  # worker deaths survived per run (Ray's own default for tasks)
@@ -93,42 +94,23 @@ def _died(item: Any, why: str) -> RunResult:
     return RunResult(item, "failed", error=f"worker died: {why}")
 
 
-class _ForwardedStop:
+class _ForwardedStop(GracefulStop):
     """While a pool runs: SIGTERM / SIGINT to this process go on to every worker (each run checkpoints and stops,
     as it would alone: ``seeklib.train``'s ``GracefulStop``), and no further run starts. Without this, a signal
     to the parent ended it and left its workers training on, orphaned -- and a restarted grid then trained the
-    same run directory twice at once. The previous handlers come back on exit; outside the main thread
-    (where Python installs no handlers) it does nothing."""
-
-    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+    same run directory twice at once. Installing and restoring the handlers is ``GracefulStop``'s."""
 
     def __init__(self):
-        self.signum: int | None = None
+        super().__init__()
         self.pool: ProcessPoolExecutor | None = None
-        self._old: dict = {}
 
-    def _handler(self, signum, frame):  # noqa: ARG002
-        self.signum = signum
-        for pid in self._workers():
+    def _handler(self, signum, frame):
+        super()._handler(signum, frame)
+        for pid in list(getattr(self.pool, "_processes", None) or {}):  # ProcessPoolExecutor's {pid: Process}
             try:
                 os.kill(pid, signum)
             except ProcessLookupError:
                 pass
-
-    def _workers(self) -> list[int]:
-        procs = getattr(self.pool, "_processes", None) or {}  # ProcessPoolExecutor's {pid: Process}
-        return list(procs)
-
-    def __enter__(self) -> _ForwardedStop:
-        if threading.current_thread() is threading.main_thread():
-            for s in self.SIGNALS:
-                self._old[s] = signal.signal(s, self._handler)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for s, old in self._old.items():
-            signal.signal(s, old)
-        self._old.clear()
 
 
 class LocalExecutor:
