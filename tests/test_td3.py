@@ -411,7 +411,7 @@ def test_precision_auto_stays_fp32_without_native_bf16_and_bf16_keeps_outputs_in
 
     agents = {p: _filled_agent(precision=p) for p in ("fp32", "bf16")}
     batch = agents["fp32"].buffer.sample(8)
-    obs, actions, rewards, next_obs, terminated = (t[0] for t in agents["bf16"]._group._tensors([batch]))
+    obs, actions, rewards, next_obs, terminated = agents["bf16"].batch_tensors(batch)
     with dev.autocast_context(agents["bf16"].device, True):
         y = agents["bf16"].target(next_obs, rewards, terminated)
         loss, q = agents["bf16"].critic_loss(obs, actions, y)

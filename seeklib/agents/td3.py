@@ -378,6 +378,17 @@ class TD3Agent(CheckpointMixin, BatchActing):
         k = (self.num_updates // cfg.epoch_updates) // cfg.lr_decay_epochs if cfg.lr_decay_epochs > 0 else 0
         return cfg.actor_lr * cfg.lr_decay**k, cfg.critic_lr * cfg.lr_decay**k
 
+    @property
+    def smoothing_sigma(self) -> torch.Tensor:
+        """sigma~ of the target-policy smoothing, in action units ``(act_dim,)`` (``policy_noise`` x half range)."""
+        return self._policy_sigma
+
+    def batch_tensors(self, batch) -> tuple:
+        """``obs, actions, rewards, next_obs, terminated`` of one replayed ``Batch`` as tensors on the agent's
+        device, ``(B, ...)``: the inputs of ``target``, ``critic_loss`` and ``actor_loss``."""
+        return tuple({k: v[0] for k, v in t.items()} if isinstance(t, dict) else t[0]
+                     for t in self._group._tensors([batch]))  # fmt: skip
+
     def target(self, next_obs, rewards: torch.Tensor, terminated: torch.Tensor, noise: torch.Tensor | None = None):
         """The critics' regression target y ``(B,)`` for one batch (``SeedGroup.target``); ``noise`` ``(B,
         act_dim)`` in action units replaces the smoothing draw (tests)."""

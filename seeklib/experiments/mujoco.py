@@ -130,7 +130,7 @@ def bf16_update_error(agent, batches: int = 30, batch_size: int = 256, seed: int
 
     from seeklib.device import autocast_context
 
-    group, cfg = agent._group, agent.config
+    cfg = agent.config
     params = {"critic": list(agent.critic.parameters()), "actor": list(agent.actor.parameters())}
     gen = torch.Generator().manual_seed(seed)
     own_rng, agent.buffer.rng = agent.buffer.rng, np.random.default_rng(seed)  # the probe's own draws, put back
@@ -139,15 +139,15 @@ def bf16_update_error(agent, batches: int = 30, batch_size: int = 256, seed: int
     def gradients(batch, noise, bf16: bool) -> dict[str, torch.Tensor]:
         obs, actions, rewards, next_obs, terminated = batch
         with autocast_context(agent.device, bf16):
-            y = group.target(next_obs if cfg.target_state == "next" else obs, rewards, terminated, noise)
-            losses = {"critic": group.critic_loss(obs, actions, y)[0].sum(), "actor": group.actor_loss(obs).sum()}
+            y = agent.target(next_obs if cfg.target_state == "next" else obs, rewards, terminated, noise)
+            losses = {"critic": agent.critic_loss(obs, actions, y)[0], "actor": agent.actor_loss(obs)}
         return {k: torch.cat([g.flatten() for g in torch.autograd.grad(losses[k], params[k])]) for k in losses}
 
     def draw():
-        batch = group._tensors([agent.buffer.sample(min(batch_size, len(agent.buffer)))])
+        batch = agent.batch_tensors(agent.buffer.sample(min(batch_size, len(agent.buffer))))
         if cfg.policy_noise <= 0:  # no target smoothing (DDPG): no draw
             return batch, None
-        return batch, (torch.randn(batch[1].shape, generator=gen) * group._policy_sigma).to(agent.device)
+        return batch, (torch.randn(batch[1].shape, generator=gen) * agent.smoothing_sigma.cpu()).to(agent.device)
 
     g32, g16, g32_other = [], [], []
     try:
@@ -167,9 +167,9 @@ def bf16_update_error(agent, batches: int = 30, batch_size: int = 256, seed: int
         out[f"{k}_error_corr"] = float(np.mean([cos(errors[i], errors[j], dim=0) for i in range(batches)
                                                 for j in range(i + 1, batches)]))  # fmt: skip
     with torch.no_grad():
-        q32 = group.critic.q1(batch[0], batch[1])
+        q32 = agent.critic.q1(batch[0], batch[1])
         with autocast_context(agent.device, True):
-            q16 = group.critic.q1(batch[0], batch[1]).float()
+            q16 = agent.critic.q1(batch[0], batch[1]).float()
     offset = (q16 - q32).flatten()
     out.update(q_offset_mean=float(offset.mean()), q_offset_sd=float(offset.std()),
                reward_abs_mean=float(batch[2].abs().mean()))  # fmt: skip
