@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from seeklib import report
+from seeklib.report import values
 
 REPO = Path(__file__).resolve().parents[1]
 PNG = bytes.fromhex(  # a valid 1x1 PNG
@@ -265,13 +266,13 @@ def test_committed_files_pass_the_available_check(monkeypatch):
 
 
 def test_table_cells_print_intervals_seeds_and_unmeasured_seeds_for_a_reader():
-    from seeklib.report import _cell
+    from seeklib.report.values import cell_text
 
-    assert _cell("eval_return_ci95", [-0.3, 2.5]) == "[-0.3, 2.5]"  # an interval, not "1.1 ± 2 (n = 2)"
-    assert _cell("success_rate_ci95", [0.5, 0.9]) == "[50 %, 90 %]"
-    assert _cell("seeds", [0, 1, 2]) == "3 seeds (0, 1, 2)"  # not "1 ± 1 (n = 3)"
-    assert _cell("agent_steps_per_s", [61.3, None]) == "61.3, —"  # one value per seed, one not measured yet
-    assert _cell("score", [1.0, 3.0]) == "2 ± 1.414 (n = 2)"  # values of seeds still average
+    assert cell_text("eval_return_ci95", [-0.3, 2.5]) == "[-0.3, 2.5]"  # an interval, not "1.1 ± 2 (n = 2)"
+    assert cell_text("success_rate_ci95", [0.5, 0.9]) == "[50 %, 90 %]"
+    assert cell_text("seeds", [0, 1, 2]) == "3 seeds (0, 1, 2)"  # not "1 ± 1 (n = 3)"
+    assert cell_text("agent_steps_per_s", [61.3, None]) == "61.3, —"  # one value per seed, one not measured yet
+    assert cell_text("score", [1.0, 3.0]) == "2 ± 1.414 (n = 2)"  # values of seeds still average
 
 
 def test_the_project_readme_results_block_is_generated_and_checked(project):
@@ -348,12 +349,12 @@ def test_a_record_of_tables_prints_each_part_not_dashes():
         "training_seeds": {"variants": [0, 1, 2]},
         "choices": [{"what": "lr", "chosen": "1e-3", "validation_success": {"1e-3": [0.4, 0.5, 0.6], "1e-4": 0.1}}],
     }
-    (title, record), (sub, choices) = report._sub_tables("selection", selection)
+    (title, record), (sub, choices) = values.sub_tables("selection", selection)
     assert (title, sub) == ("selection", "selection · choices")
     assert "| validation_forests | first_seed: 20,000; count: 20; used_for: every choice |" in record
     assert "| training_seeds | variants: 3 seeds (0, 1, 2) |" in record
     assert "1e-3: 50 % ± 10 % (n = 3); 1e-4: 10 %" in choices and "—" not in choices
-    assert report._sub_tables("t", {"a": {"x": 1.0}, "b": {"x": 2.0}}) == [
+    assert values.sub_tables("t", {"a": {"x": 1.0}, "b": {"x": 2.0}}) == [
         ("t", report.table_markdown({"a": {"x": 1.0}, "b": {"x": 2.0}}))
     ]  # a table of rows stays one table
 

@@ -194,14 +194,14 @@ def test_an_export_of_the_code_names_its_commit(tmp_path, monkeypatch):
 
 
 def test_the_report_provenance_table_shows_what_trained_the_runs():
-    from seeklib.report import _training
+    from seeklib.report.values import training_text
 
     t = {"runs": 6, "wall_time_s": 3 * 3600 + 61, "commits": {"810e5c6ae3f5c296": 4, "unknown": 2},
          "cpus": {"AMD EPYC": 6}}  # fmt: skip
-    assert _training(t) == "6 runs, 3:01:01 in all; `810e5c6ae3f5`, commit not recorded; AMD EPYC"
-    assert _training(None) == "—"
+    assert training_text(t) == "6 runs, 3:01:01 in all; `810e5c6ae3f5`, commit not recorded; AMD EPYC"
+    assert training_text(None) == "—"
     t["precisions"] = {"fp32": 4, "unknown": 2}  # recorded since 073bdd1; older runs' precision is not known
-    assert _training(t).endswith("; AMD EPYC; fp32")
+    assert training_text(t).endswith("; AMD EPYC; fp32")
 
 
 def test_loading_a_finished_run_keeps_the_provenance_of_the_commit_that_trained_it(tmp_path, monkeypatch):

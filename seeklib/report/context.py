@@ -1,0 +1,390 @@
+"""The report's rendering: the functions the template ``report/report.md.j2`` calls (``ReportContext``), each
+recording what it used and what was missing (``Render``), and ``render``."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from seeklib.report.sources import gif_sidecar, lesson_of, read_json
+from seeklib.report.spec import (
+    ANCHORS,
+    LESSON_TITLES,
+    MISSING,
+    READER_FAMILIES,
+    READER_LABELS,
+    READER_TABLES,
+    REQUIRED_FIGURES,
+    REQUIRED_METRICS,
+    ROOT,
+    SEED_RESULTS,
+    TARGETS,
+)
+from seeklib.report.values import (
+    cell_text,
+    format_value,
+    hms,
+    is_float_text,
+    is_local_path,
+    is_number,
+    is_table,
+    machine_text,
+    number_text,
+    provenance_text,
+    reader_value,
+    scalar_of,
+    setting_table,
+    short_commit,
+    sub_tables,
+    training_text,
+)
+
+
+@dataclass
+class Render:
+    """What one rendering of the template used and could not find."""
+
+    markdown: str = ""
+    figures_used: list[str] = field(default_factory=list)  # figure names, in order of appearance
+    missing_figures: list[str] = field(default_factory=list)
+    animations_used: list[str] = field(default_factory=list)  # GIF file names (``03_episode.gif``)
+    missing_metrics: list[tuple[str, str]] = field(default_factory=list)
+
+
+class ReportContext:
+    """The functions the template calls; each records what it used and what was missing."""
+
+    def __init__(self, source: Path, image_base: str, root: Path | None = None):
+        self.source = Path(source)
+        self.root = Path(root) if root is not None else self.source.parent  # the project: benchmarks/results/
+        self.image_base = image_base.rstrip("/") + "/" if image_base else ""
+        self.render = Render()
+        self._results: dict[str, dict | None] = {}
+
+    # -- data ---------------------------------------------------------------------------------------
+    def results(self, lesson: str) -> dict | None:
+        stem = lesson_of(lesson)
+        if stem not in self._results:
+            self._results[stem] = read_json(self.source / f"{stem}.json")
+        return self._results[stem]
+
+    def value(self, lesson: str, name: str, key: str | None = None) -> Any:
+        """The raw value of a required metric; ``key`` picks one entry of a per-task dict (``frames`` per game)."""
+        stem = lesson_of(lesson)
+        if name not in REQUIRED_METRICS[stem]:
+            raise KeyError(
+                f"the report reads metric {name!r} of {stem}, which REQUIRED_METRICS does not list "
+                f"(listed: {', '.join(REQUIRED_METRICS[stem]) or 'none'}); add it there"
+            )
+        res = self.results(stem)
+        v = None if res is None else (res.get("metrics") or {}).get(name)
+        if key is not None and isinstance(v, dict):
+            return v.get(key)
+        return v
+
+    def _missing(self, stem: str, name: str) -> str:
+        if (stem, name) not in self.render.missing_metrics:
+            self.render.missing_metrics.append((stem, name))
+        return MISSING
+
+    # -- template functions --------------------------------------------------------------------------
+    def metric(self, lesson: str, name: str, key: str | None = None) -> str:
+        """One required metric, printed; *not yet measured* when no results file gives it.
+
+        ``key`` picks one entry when the value is a dict per task (``metric("05", "frames", "PongNoFrameskip-v4")``);
+        a plain number serves every key.
+        """
+        stem = lesson_of(lesson)
+        text = format_value(self.value(stem, name, key), REQUIRED_METRICS[stem][name])
+        return text if text is not None else self._missing(stem, name)
+
+    def figure(self, name: str, caption: str = "") -> str:
+        """A figure by name (``03_critic_loss``), with its caption and where it came from."""
+        if name not in self.render.figures_used:
+            self.render.figures_used.append(name)
+        png = self.source / f"{name}.png"
+        if not png.exists():
+            if name not in self.render.missing_figures:
+                self.render.missing_figures.append(name)
+            return f"> *Figure `{name}`: not yet made.*"
+        meta = read_json(self.source / f"{name}.json") or {}
+        caption = caption or meta.get("caption") or meta.get("title") or name.split("_", 1)[-1].replace("_", " ")
+        return f"![{caption}]({self.image_base}{name}.png)\n\n*{caption}* ({provenance_text(meta)})"
+
+    def animation(self, filename: str) -> str:
+        """A GIF of the lesson; its provenance is the sidecar whose metrics name it (``"gif": "03_x.gif"``)."""
+        if filename not in self.render.animations_used:
+            self.render.animations_used.append(filename)
+        meta = gif_sidecar(self.source, filename) or {}
+        caption = "Animation: " + Path(filename).stem.split("_", 1)[-1].replace("_", " ")
+        return f"![{caption}]({self.image_base}{filename})\n\n*{caption}* ({provenance_text(meta)})"
+
+    def gallery(self, lesson: str) -> str:
+        """The lesson's ``REQUIRED_FIGURES``, then every other figure of it not shown yet, in name order."""
+        stem = lesson_of(lesson)
+        prefix = stem.split("_", 1)[0] + "_"
+        names = sorted(
+            p.stem
+            for p in self.source.glob(f"{prefix}*.png")
+            if not p.name.startswith(".") and p.stem != stem and lesson_of(p.stem, self.source) == stem
+        )
+        gifs = [p.name for p in sorted(self.source.glob(f"{prefix}*.gif")) if lesson_of(p.name, self.source) == stem]
+        shown = [self.figure(n, c) for n, c in REQUIRED_FIGURES.get(stem, {}).items()]
+        shown += [self.figure(n) for n in names if n not in self.render.figures_used]
+        shown += [self.animation(name) for name in gifs]
+        if not shown and not any(n.startswith(prefix) for n in self.render.figures_used):
+            return f"> *No figures of `{stem}` yet.*"
+        return "\n\n".join(shown)
+
+    def key_results(self, lesson: str) -> str:
+        """A lesson's results as a reader wants them: the values of ``READER_LABELS`` under their labels, then
+        the tables of ``READER_TABLES`` and ``READER_FAMILIES``. Every value comes from the lesson's results
+        file; the appendix (``results_table``) lists all of them under their keys."""
+        stem = lesson_of(lesson)
+        res = self.results(stem)
+        if res is None:
+            return f"> *`figures/{stem}.json`: not yet measured.*"
+        metrics = res.get("metrics") or {}
+        rows = []
+        for name, (label, kind) in READER_LABELS.get(stem, {}).items():
+            if name in REQUIRED_METRICS[stem] and "table" not in REQUIRED_METRICS[stem][name]:
+                text = self.metric(stem, name)
+            elif name in metrics:
+                text = reader_value(metrics[name], kind)
+            else:
+                continue
+            if text is not None:
+                rows.append(f"| {label} | {text} |")
+        out = ["| what was measured | value |\n| --- | --- |\n" + "\n".join(rows)] if rows else []
+        for spec in READER_TABLES.get(stem, []):
+            table = setting_table(metrics, spec)
+            if table:
+                out.append(f"{spec['caption']}:\n\n{table}")
+        for spec in READER_FAMILIES.get(stem, []):
+            found = sorted(((k[len(spec["prefix"]) :], v) for k, v in metrics.items() if k.startswith(spec["prefix"])),
+                           key=lambda kv: float(kv[0]) if is_float_text(kv[0]) else math.inf)  # fmt: skip
+            lines = [f"| {key} | {reader_value(v, spec['format']) or '—'} |" for key, v in found]
+            if lines:
+                head = f"| {spec['row']} | {spec['column']} |\n| --- | --- |\n"
+                out.append(f"{spec['caption']}:\n\n" + head + "\n".join(lines))
+        if not out:
+            return "> *No results to show yet.*"
+        out.append(f"*From `figures/{stem}.json` ({provenance_text(res)}); every value it holds is in the appendix.*")
+        return "\n\n".join(out)
+
+    def results_table(self, lesson: str) -> str:
+        """All headline metrics of a lesson: the required ones first, then any others its file holds.
+
+        Required metrics of kind ``"table"`` are left to the template, which places them where they belong;
+        any other table-like metric follows the scalar ones as a table of its own.
+        """
+        stem = lesson_of(lesson)
+        res = self.results(stem)
+        metrics = (res or {}).get("metrics") or {}
+        required = REQUIRED_METRICS[stem]
+        rows = [f"| {name} | {self.metric(stem, name)} |" for name, kind in required.items() if "table" not in kind]
+        nested = []
+        for name, v in metrics.items():
+            if name in required or is_local_path(v):
+                continue
+            if is_table(v):
+                nested += sub_tables(name, v)
+            elif cell_text(name, v) != "—":
+                rows.append(f"| {name} | {cell_text(name, v)} |")
+        if not rows and not nested:
+            return f"> *`figures/{stem}.json`: not yet measured.*" if res is None else "> *No metrics.*"
+        out = []
+        if rows:
+            out.append("| metric | value |\n| --- | --- |\n" + "\n".join(rows))
+        out += [f"**{name}**\n\n{table}" for name, table in nested]
+        if res is not None:
+            out.append(f"*From `figures/{stem}.json` ({provenance_text(res)}).*")
+        return "\n\n".join(out)
+
+    def provenance_table(self) -> str:
+        """One row per lesson: where its results came from."""
+        rows = [
+            "| lesson | profile | commit | seeds | notebook wall time | training of its runs | machine |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for stem in REQUIRED_METRICS:
+            res = self.results(stem)
+            if res is None:
+                rows.append(f"| {stem} | {MISSING} | | | | | |")
+                continue
+            seeds = res.get("seeds")
+            wall = res.get("wall_time_s")
+            rows.append(
+                f"| {stem} | {res.get('profile', '?')} | `{short_commit(res.get('git_commit'))}` | "
+                f"{format_value(seeds, 'seeds') or '—'} | {hms(wall) if is_number(wall) else '—'} | "
+                f"{training_text(res.get('training'))} | {machine_text(res.get('machine'))} |"
+            )
+        return "\n".join(rows)
+
+    def comparison_table(self) -> str:
+        """This project's results beside the seeds' and the published anchors, each with its budget."""
+        steps_hopper = self.metric("06", "steps", "Hopper-v5")
+        steps_humanoid = self.metric("06", "steps", "Humanoid-v5")
+        frames_pong = self.metric("05", "frames", "PongNoFrameskip-v4")
+        frames_breakout = self.metric("05", "frames", "BreakoutNoFrameskip-v4")
+        ddpg_03 = f"{self.metric('03', 'total_steps')} steps"
+        ddpg_04 = f"{self.metric('04', 'best_steps')} steps"
+        best_04 = self.value("04", "best_algo")
+        best_04 = f"{best_04.upper()} + fixes" if isinstance(best_04, str) else "best of DDPG/TD3 + fixes"
+        vision = "04_vision_and_safety"
+        ddpg_04_image = f"{self.metric(vision, 'image_steps')} steps"
+        image_04 = self.value(vision, "image_setting")
+        image_04 = image_04 if isinstance(image_04, str) else "DDPG + fixes, listing nets"
+        best_all_04 = self.value(vision, "best_overall_setting")
+        best_all_04 = best_all_04 if isinstance(best_all_04, str) else "best setting of lesson 04"
+        # (task, method, this project's metric, its budget, key into SEED_RESULTS, key into ANCHORS or None)
+        rows = [
+            ("Hopper-v5", "TD3", ("06", "hopper_eval_return"), f"{steps_hopper} steps", "hopper", "hopper"),
+            ("Humanoid-v5", "TD3", ("06", "humanoid_eval_return"), f"{steps_humanoid} steps", "humanoid",
+             "humanoid"),
+            ("PongNoFrameskip-v4", "D3QN", ("05", "pong_eval_return"), f"{frames_pong} frames", "pong", "pong"),
+            ("BreakoutNoFrameskip-v4", "D3QN", ("05", "breakout_eval_return"), f"{frames_breakout} frames",
+             "breakout", "breakout"),
+            ("SourceSeeking-v0, reward eq. 6", "DDPG, seed's setting", ("03", "success_rate"), ddpg_03,
+             "source_seeking", None),
+            ("SourceSeeking-v0, state obs.", best_04, ("04", "success_rate_state"), ddpg_04,
+             "source_seeking", None),
+            ("SourceSeeking-v0, image obs.", image_04, (vision, "success_rate_image"), ddpg_04_image,
+             "source_seeking", None),
+            ("SourceSeeking-v0", "scripted searcher", ("04", "baseline_success_rate"), "no training",
+             "source_seeking_baseline", None),
+            ("SourceSeeking-v0", f"best of all: {best_all_04}", (vision, "best_overall_success_rate"), ddpg_04,
+             "source_seeking", None),
+            ("SourceSeeking-v0", "scripted searcher + safety filter", (vision, "baseline_filtered_success_rate"),
+             "no training", "source_seeking_baseline", None),
+        ]  # fmt: skip
+        out = [
+            "| task | method | this project | budget | target (issue) | seed report | seed budget | "
+            "published anchor | anchor budget |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for task, method, (lesson, name), budget, seed_key, anchor_key in rows:
+            seed = SEED_RESULTS[seed_key]
+            anchor = ANCHORS[anchor_key] if anchor_key else {"value": "—", "source": "", "budget": "—"}
+            source = f" ({anchor['source']})" if anchor["source"] else ""
+            ours, target = self.metric(lesson, name), self.target(lesson, name)
+            if lesson == "05" and ours != MISSING:  # Atari's headline is over the seeds that reached the budget
+                ours += self._atari_seed_count(task)
+            out.append(
+                f"| {task} | {method} | {ours} | {budget} | {target} | "
+                f"{seed['value']} | {seed['budget']} | {anchor['value']}{source} | {anchor['budget']} |"
+            )
+        return "\n".join(out)
+
+    def target(self, lesson: str, name: str) -> str:
+        """``≥ 2,500: met`` / ``not met`` / ``not yet measured`` for a metric with a target in ``TARGETS``."""
+        stem = lesson_of(lesson)
+        if (stem, name) not in TARGETS:
+            return "—"
+        op, bound = TARGETS[(stem, name)]
+        kind = REQUIRED_METRICS[stem][name]
+        label = f"≥ {number_text(bound, 'pct' if kind == 'pct' else 'num')}"
+        v = scalar_of(self.value(stem, name))
+        if v is None:
+            return f"{label}: {MISSING}"
+        return f"{label}: {'met' if v >= bound else '**not met**'}"
+
+    def benchmark_d3qn(self) -> str:
+        """The D3QN loop's speed, in words, from ``benchmarks/results/bench_d3qn.json`` (``bench_d3qn.py --json``):
+        the report recipe beside a plain fp32 DQN loop measured in the same run, and issue 14's target of 110."""
+        path = self.root / "benchmarks" / "results" / "bench_d3qn.json"
+        b = read_json(path)
+        if b is None:
+            return f"{MISSING} (`python benchmarks/bench_d3qn.py --json {path.relative_to(self.root)}`)"
+        recipe, plain = b["seeklib"]["recipe"], b["plain"]
+        same = b["seeklib"].get("plain_ratio")
+        per_core = recipe["steps_per_cpu_s_with_eval"]
+        verdict = "met" if per_core >= 110 else "**not met**"
+        if not b["native_bf16"]:  # the issue sets its target for native bf16 and asks only the rate elsewhere
+            verdict += f" (the target is set for a CPU with native bf16, AMX; this one has none: {per_core:.1f})"
+        same_text = (f"; at the plain loop's replay ratio (one update per 4 steps) it makes "
+                     f"{same['steps_per_cpu_s']:.1f}, {same['ratio_to_plain']:.2f}×" if same else "")  # fmt: skip
+        return (
+            f"`benchmarks/bench_d3qn.py` on {b['cpu']} ({b['cpu_capability']}, native bf16: "
+            f"{'yes' if b['native_bf16'] else 'no'}; {b['threads']} thread, load average {b['load_average']:.1f}; "
+            f"{b['date']}, commit `{short_commit(b['git_commit'])}`): the report recipe ({b['num_envs']} games, "
+            f"one update of 32 per {recipe['train_freq']} agent steps) makes {recipe['steps_per_cpu_s']:.1f} agent "
+            f"steps per CPU second, {per_core:.1f} with a 10-game evaluation every {b['eval_every']:,} steps, "
+            f"{recipe['ratio_to_plain']:.2f}× a plain single-game fp32 DQN loop measured in the same run "
+            f"({plain['steps_per_cpu_s']:.1f}){same_text}. Issue 14's target, ≥ 110 per core: {verdict}."
+        )
+
+    def _atari_game(self, game: str) -> tuple[dict, list[str], int]:
+        """Lesson 05's results for ``game``, the seeds its headline is a mean over (those that reached the budget;
+        all of them while none has) and how many seeds the profile budgets."""
+        metrics = (self.results("05") or {}).get("metrics") or {}
+        g = (metrics.get("games") or {}).get(game) or {}
+        steps = g.get("eval_step_per_seed") or {}
+        budget = ((metrics.get("budget_frames") or {}).get(game) or 0) // 4
+        done = [s for s in steps if steps[s] >= budget] or list(steps)
+        return g, done, len(metrics.get("seeds") or steps)
+
+    def _atari_seed_count(self, game: str) -> str:
+        """``" (1 of 3 seeds)"``: how many seeds lesson 05's headline for ``game`` is a mean over; empty if unknown."""
+        _, done, budgeted = self._atari_game(game)
+        return f" ({len(done)} of {budgeted} seeds)" if done else ""
+
+    def atari_seeds(self, game: str) -> str:
+        """``", the mean over ..."``: which seeds lesson 05's headline score of ``game`` is a mean over, each seed's
+        score, the 95 % bootstrap interval over them, and the seeds still short of the budget (their last
+        evaluation and its step). Empty where the results file has no per-seed scores (the headline says it)."""
+        g, done, _ = self._atari_game(game)
+        scores, steps = g.get("eval_return_per_seed") or {}, g.get("eval_step_per_seed") or {}
+        if not scores or not done:
+            return ""
+        per_seed = ", ".join(f"seed {s}: {scores[s]:+.1f}" for s in done)
+        lo, hi = g.get("eval_return_ci95") or (None, None)
+        spread = (f"95 % bootstrap interval over seeds [{lo:+.1f}, {hi:+.1f}]" if len(done) > 1 and is_number(lo)
+                  else "one seed, so no interval")  # fmt: skip
+        training = [f"seed {s} ({scores[s]:+.1f} at {steps[s]:,} agent steps)" for s in scores if s not in done]
+        return f", the mean over {len(done)} seed{'s' if len(done) > 1 else ''} ({per_seed}; {spread})" + (
+            f"; still training: {', '.join(training)}" if training else ""
+        )
+
+    def anchor(self, key: str) -> str:
+        a = ANCHORS[key]
+        return f"{a['value']} at {a['budget']} ({a['source']})"
+
+    def errata_table(self) -> str:
+        """The seeds' slips and what the course does (``seeklib.errata``, the table lesson 00 shows too)."""
+        from seeklib.errata import errata_markdown
+
+        return errata_markdown()
+
+
+def render(
+    source: Path, image_base: str, template: Path | None = None, root: Path | None = None, repo_base: str = "../"
+) -> Render:
+    """Render the report template against the results files and figures in ``source``.
+
+    ``image_base`` prefixes figure links; ``repo_base`` (the template's ``repo``) leads from the output to the
+    repository root, for links to the notebooks.
+    """
+    import jinja2
+
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
+    template = Path(template or root / "report" / "report.md.j2")
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(template.parent)),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        comment_start_string="{##",  # LaTeX never writes "{##"; it may write "{#"
+        comment_end_string="##}",
+        autoescape=False,
+    )
+    ctx = ReportContext(source, image_base, root)
+    names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "key_results",
+                                          "provenance_table", "comparison_table", "target", "anchor",
+                                          "errata_table", "benchmark_d3qn", "atari_seeds")}  # fmt: skip
+    text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES, repo=repo_base)
+    ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
+    return ctx.render

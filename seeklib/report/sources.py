@@ -1,0 +1,80 @@
+"""Where a profile's results live, reading a results file or a sidecar, and which lesson a figure belongs to."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from seeklib.profiles import check_profile
+from seeklib.report.spec import REQUIRED_FIGURES, REQUIRED_METRICS, ROOT, SIDECAR_KEYS
+
+
+def lesson_of(name: str, source: Path | None = None) -> str:
+    """The lesson stem for ``"03"``, ``"03_ddpg_source_seeking"`` or a figure name ``"03_critic_loss"``.
+
+    Two lessons can share a number (``04_reward_shaping``, ``04_vision_and_safety``): a figure named in a lesson's
+    ``REQUIRED_FIGURES`` belongs to that lesson; any other figure (or GIF) to the lesson its sidecar in ``source``
+    names, when there is one; otherwise, as a bare number (``"04"``) does, to the first lesson of its number.
+    """
+    if name in REQUIRED_METRICS:
+        return name
+    stem_of_file = Path(name).stem if name.endswith((".png", ".gif", ".pt", ".json")) else name
+    for stem, figures in REQUIRED_FIGURES.items():
+        if stem_of_file in figures:
+            return stem
+    prefix = name.split("_", 1)[0]
+    same_number = [stem for stem in REQUIRED_METRICS if stem.split("_", 1)[0] == prefix]
+    if len(same_number) > 1 and source is not None:
+        try:
+            owner = (read_json(Path(source) / f"{stem_of_file}.json") or {}).get("notebook")
+        except ValueError:
+            owner = None
+        if owner in same_number:
+            return owner
+    if same_number:
+        return same_number[0]
+    raise KeyError(f"no lesson for {name!r}; lessons: {', '.join(REQUIRED_METRICS)}")
+
+
+def figures_dir(profile: str, root: Path | None = None) -> Path:
+    """Where ``profile`` writes: ``figures/`` for ``report``, ``build/figures/<profile>/`` otherwise.
+
+    The rule of ``seeklib.figures.figures_dir`` (``$SEEKLIB_ROOT`` overrides the root), without creating it.
+    """
+    check_profile(profile)
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
+    return root / "figures" if profile == "report" else root / "build" / "figures" / profile
+
+
+def read_json(path: Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``, or ``None`` when there is no such file; bad JSON raises naming the file."""
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object with keys {', '.join(SIDECAR_KEYS)}")
+    return data
+
+
+def gif_sidecar(source: Path, filename: str) -> dict | None:
+    """A GIF's provenance: its own sidecar ``NN_name.json`` beside ``NN_name.gif`` when there is one, else the
+    sidecar of a figure of its lesson whose metrics name it (``"gif": "03_episode.gif"``)."""
+    own = Path(source) / (Path(filename).stem + ".json")
+    try:
+        if own.exists():
+            return read_json(own)
+    except ValueError:
+        return None
+    for path in sorted(Path(source).glob(f"{filename.split('_', 1)[0]}_*.json")):
+        try:
+            meta = read_json(path) or {}
+        except ValueError:
+            continue
+        if filename in (str(v) for v in (meta.get("metrics") or {}).values()):
+            return meta
+    return None
