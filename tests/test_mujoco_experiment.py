@@ -113,3 +113,18 @@ def test_max_average_return_is_the_best_point_of_the_mean_curve_over_shared_step
     assert xp.max_average_return([a, curve([5_000, 10_000], [300.0, 100.0])], up_to=1_000_000) == (200.0, 5_000)
     value, step = xp.max_average_return([a], up_to=1_000)
     assert math.isnan(value) and step == -1
+
+
+def test_recent_evaluations_summarise_a_seeds_last_evaluations():
+    """By hand: evaluations 100, 500, 300, 700 at steps 5k-20k; the last 3 are 500, 300, 700: mean 500, sample sd
+    sqrt(((0)^2 + (-200)^2 + 200^2) / 2) = 200, min 300, max 700, from step 10k. Unsorted rows count by step; a
+    window longer than the run takes every row, one row has sd 0."""
+    import pandas as pd
+
+    curve = pd.DataFrame({"step": [20_000, 5_000, 15_000, 10_000], "eval_return_mean": [700.0, 100.0, 300.0, 500.0]})
+    assert xp.recent_evaluations(curve, last=3) == {"mean": 500.0, "sd": 200.0, "min": 300.0, "max": 700.0,
+                                                     "from_step": 10_000, "n": 3}  # fmt: skip
+    whole = xp.recent_evaluations(curve, last=20)
+    assert whole["n"] == 4 and whole["from_step"] == 5_000 and whole["mean"] == 400.0
+    assert xp.recent_evaluations(curve, last=1) == {"mean": 700.0, "sd": 0.0, "min": 700.0, "max": 700.0,
+                                                     "from_step": 20_000, "n": 1}  # fmt: skip

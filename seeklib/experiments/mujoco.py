@@ -108,6 +108,18 @@ def max_average_return(curves: list[pd.DataFrame], up_to: int) -> tuple[float, i
     return float(mean_curve.max()), int(mean_curve.idxmax())
 
 
+def recent_evaluations(curve: pd.DataFrame, last: int = 20) -> dict[str, float]:
+    """One seed's last ``last`` evaluations (20 = the last 100k steps at one every 5,000): how far its final
+    evaluation is one draw of a curve that still moves. Returns ``mean``, ``sd`` (sample standard deviation; 0 for
+    one row), ``min``, ``max`` of ``eval_return_mean`` over those rows, ``from_step`` (the first of them) and ``n``
+    (fewer than ``last`` when the run has fewer evaluations)."""
+    rows = curve.sort_values("step").tail(last)
+    window = rows["eval_return_mean"]
+    return {"mean": float(window.mean()), "sd": float(window.std()) if len(window) > 1 else 0.0,
+            "min": float(window.min()), "max": float(window.max()), "from_step": int(rows["step"].iloc[0]),
+            "n": len(window)}  # fmt: skip
+
+
 def bf16_update_error(agent, batches: int = 30, batch_size: int = 256, seed: int = 0) -> dict[str, float]:
     """How far one TD3 update computed under bf16 autocast is from the same update in fp32, on ``agent``'s own
     replay buffer (a trained fp32 agent, e.g. ``seeklib.load_agent`` of a run plus its replay file).
