@@ -365,3 +365,28 @@ def test_a_rank_test_reads_as_a_sentence_and_anything_else_under_its_label_is_le
     shown = reader_value({"u": 0.0, "pairs": 9, "p_value": 0.1}, "rank_test")
     assert shown == "higher in 0 of 9 pairs of seeds, p = 0.10"
     assert reader_value(None, "rank_test") is None and reader_value({"u": 1.0}, "rank_test") is None
+
+
+def test_a_reader_table_takes_settings_from_dicts_and_seeds_from_records():
+    """A column is a metric (setting -> value) or ``metric/field`` of a dict of records (one per seed); a row
+    missing from a column prints as a dash, a metric not recorded leaves its column out."""
+    metrics = {"final": {"Hopper-v5 seed 0": {"return": 3319.3, "length": 1000.0},
+                         "Hopper-v5 seed 2": {"return": 1344.0, "length": 376.2}},
+               "recent": {"Hopper-v5 seed 0": {"mean": 3113.0}}}  # fmt: skip
+    columns = {
+        "final/return": ("final", "return"),
+        "final/length": ("length", "int"),
+        "recent/mean": ("late mean", "return"),
+        "absent": ("x", "num"),
+    }
+    spec = {"row": "seed", "rows": {}, "columns": columns}
+    assert values.setting_table(metrics, spec).splitlines() == [
+        "| seed | final | length | late mean |",
+        "| --- | --- | --- | --- |",
+        "| Hopper-v5 seed 0 | 3,319.3 | 1,000 | 3,113.0 |",
+        "| Hopper-v5 seed 2 | 1,344.0 | 376 | — |",
+    ]
+    assert values.setting_table({"x": {"a": 1.0}}, {"row": "r", "rows": {}, "columns": {"x": ("x", "num")}}) == (
+        "| r | x |\n| --- | --- |\n| a | 1 |"
+    )
+    assert values.setting_table({}, spec) is None

@@ -268,6 +268,18 @@ READER_TABLES: dict[str, list[dict[str, Any]]] = {
         "columns": {"ou_episode_std": ("standard deviation over an episode", "num")},
         "rows": {"standard": "standard (σ g √Δt)", "seed": "the seed's (σ g Δt)"},
     }],
+    "06_td3_mujoco": [{
+        "caption": "Each seed at the end of its run (an evaluation: 10 noise-free episodes; an episode shorter than "
+                   "1,000 steps ended in a fall)",
+        "row": "environment and seed",
+        "columns": {"final_eval_per_seed/step": ("steps trained", "int"),
+                    "final_eval_per_seed/return": ("final evaluation", "return"),
+                    "final_eval_per_seed/length": ("its episodes' mean length", "int"),
+                    "recent_eval_per_seed/mean": ("last 20 evaluations: mean", "return"),
+                    "recent_eval_per_seed/sd": ("last 20: sd", "return"),
+                    "final_eval_per_seed/best": ("best evaluation of the run", "return")},
+        "rows": {},
+    }],
 }  # fmt: skip
 
 # Families of values that differ by one number in their key: {"prefix", "caption", "row", "column", "format"}.

@@ -154,20 +154,32 @@ def _row_name(key: str) -> str:
     return key.replace("_", " ")
 
 
+def _column(metrics: dict, name: str) -> dict | None:
+    """One column of a ``READER_TABLES`` table, ``{row: value}``: the metric ``name`` (a dict row -> value), or for
+    ``metric/field`` that field of each of its records (a dict row -> {field: value}, e.g. one record per seed)."""
+    metric, _, field_name = name.partition("/")
+    v = metrics.get(metric)
+    if not isinstance(v, dict):
+        return None
+    return {k: r.get(field_name) for k, r in v.items() if isinstance(r, dict)} if field_name else v
+
+
 def setting_table(metrics: dict, spec: dict) -> str | None:
-    """One table of ``READER_TABLES``: a row per setting, a column per metric (each a dict setting -> value)."""
-    columns = {name: col for name, col in spec["columns"].items() if isinstance(metrics.get(name), dict)}
+    """One table of ``READER_TABLES``: a row per setting, a column per metric (each a dict setting -> value, or
+    ``metric/field`` for a field of a dict of records)."""
+    data = {name: _column(metrics, name) for name in spec["columns"]}
+    columns = {name: col for name, col in spec["columns"].items() if data[name]}
     if not columns:
         return None
     keys: list[str] = []
     for name in columns:
-        keys += [k for k in metrics[name] if k not in keys]
+        keys += [k for k in data[name] if k not in keys]
     lines = [
         "| " + " | ".join([spec["row"], *(label for label, _ in columns.values())]) + " |",
         "|" + " --- |" * (len(columns) + 1),
     ]
     for key in keys:
-        cells = [reader_value(metrics[name].get(key), kind) or "—" for name, (_, kind) in columns.items()]
+        cells = [reader_value(data[name].get(key), kind) or "—" for name, (_, kind) in columns.items()]
         lines.append("| " + " | ".join([spec["rows"].get(key, _row_name(key)), *cells]) + " |")
     return "\n".join(lines)
 
