@@ -86,6 +86,8 @@ REQUIRED_FIGURES: dict[str, dict[str, str]] = {
         "06_overestimation": "Overestimation of Q against Monte-Carlo returns on Hopper: DDPG and TD3",
         "06_td3_learning_curves": "TD3 on Hopper and Humanoid: training and evaluation return over seeds",
         "06_td3_frames": "The trained TD3 agents",
+        "06_bf16_vs_fp32": "Hopper-v5: TD3 with bf16 autocast against fp32: evaluation return over 3 seeds each, to "
+        "300k steps",
     },
     "05_d3qn_atari": {
         "05_d3qn_atari_frames": "One state of Breakout: a stack of four 84×84 frames",
