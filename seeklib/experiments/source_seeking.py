@@ -32,6 +32,7 @@ from seeklib.envs.wrappers import (  # noqa: F401  (re-exported: lessons 03-04 u
     VisitRecorder,
     env_factory,
 )
+from seeklib.runs import write_text_atomic
 from seeklib.train import Callback, train
 
 #: Seed 003's setting (sec. 3.4-3.5): SGD 2e-3 decayed x0.1 every 100 epochs, tau = 1e-3, OU as printed.
@@ -286,7 +287,6 @@ def held_out_cached(
     import json
 
     from seeklib.agents import load_agent
-    from seeklib.figures import _write_json
 
     path = Path(run_dir) / checkpoint
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
@@ -300,7 +300,7 @@ def held_out_cached(
         agent = load_agent(path, device="cpu")
         cache[key] = held_out_success(agent, obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs,
                                       seed=seed)  # fmt: skip
-        _write_json(cache_path, cache)
+        write_text_atomic(cache_path, json.dumps(cache, indent=2) + "\n")
     return cache[key]
 
 
@@ -485,7 +485,9 @@ def run_variant(
     out["selection"] = selection
     visits_path = run_dir / "visits.npy"
     if record_visits and len(out["visits"]) > 1:
-        np.save(visits_path, out["visits"])
+        tmp = visits_path.with_suffix(".tmp.npy")  # written whole, then renamed: a crash leaves no half a cache
+        np.save(tmp, out["visits"])
+        tmp.replace(visits_path)
     elif visits_path.exists():
         out["visits"] = np.load(visits_path)
     cache = run_dir / "heldout.json"
@@ -495,7 +497,7 @@ def run_variant(
         cached[key] = held_out_success(
             out["agent"], obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs
         )
-        cache.write_text(json.dumps(cached, indent=1))
+        write_text_atomic(cache, json.dumps(cached, indent=1))
     out["heldout"] = cached[key]
     out["q"] = q_magnitudes(out["agent"]) if len(getattr(out["agent"], "buffer", [])) > 1 else {}
     out.update(name=name, seed=seed)

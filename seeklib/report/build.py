@@ -15,6 +15,7 @@ from seeklib.report.context import ReportContext, render
 from seeklib.report.html import to_html
 from seeklib.report.sources import figures_dir
 from seeklib.report.spec import REQUIRED_METRICS, ROOT
+from seeklib.runs import write_text_atomic
 
 
 def build(profile: str = "report", out_dir: Path | None = None, root: Path | None = None) -> list[Path]:
@@ -101,10 +102,10 @@ def write_readme(root: Path | None = None, committed: bool = False) -> Path:
     path = root / "report" / "README.md"
     with contextlib.ExitStack() as stack:
         figures = stack.enter_context(committed_tree(root)) / "figures" if committed else figures_dir("report", root)
-        path.write_text(readme_text(root, figures=figures))
+        write_text_atomic(path, readme_text(root, figures=figures))
         project = root / "README.md"
         if project.exists():
-            project.write_text(with_readme_results(project.read_text(), figures))
+            write_text_atomic(project, with_readme_results(project.read_text(), figures))
     return path
 
 
