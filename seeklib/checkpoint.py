@@ -37,39 +37,61 @@ def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     return path
 
 
-REPLAY_PREFIX = "replay-"  # replay-<step>.pt beside checkpoint.pt; the checkpoint names the one that fits it
+REPLAY_PREFIX = "replay-"  # replay-<step>.pt beside checkpoint.pt; the checkpoint names the ones that fit it
 
 
 def save_run_checkpoint(
-    run_dir: str | os.PathLike, payload: dict[str, Any], train_state: dict[str, Any], replay_state: dict | None
-) -> Path:
-    """Checkpoint a run so it continues exactly: the replay buffer first, then the checkpoint that names it.
+    run_dir: str | os.PathLike,
+    payload: dict[str, Any],
+    train_state: dict[str, Any],
+    replay_state: dict | None,
+    replay_base: list[str] | tuple[str, ...] = (),
+) -> list[str]:
+    """Checkpoint a run so it continues exactly: the replay state first, then the checkpoint that names it.
+    Returns the replay files the checkpoint names.
 
     ``payload`` is ``agent.checkpoint()``; ``train_state`` the loop's counters (it must hold ``step``) and is
-    stored as ``payload["train"]`` with ``replay_file`` added; ``replay_state`` the buffer's ``state_dict()``
-    (or ``None``). Both files are written to a temporary name and renamed. The replay file carries the step
-    in its name, so a kill between the two writes leaves the previous checkpoint pointing at the previous
-    replay file, which is deleted only once the new checkpoint is in place.
+    stored as ``payload["train"]`` with ``replay_files`` added: the replay files to load, in order, to rebuild the
+    buffer -- ``replay_base`` (the chain of the previous checkpoint, when ``replay_state`` is a buffer's
+    ``delta_state_dict`` continuing it; empty for a whole ``state_dict``) and then the file written now. Every file
+    is written to a temporary name and renamed, and a new file never overwrites one of the chain (a name is taken
+    once), so a kill between the writes leaves the previous checkpoint with every file it names; a replay file is
+    deleted only once a checkpoint that no longer names it is in place.
     """
     run_dir = Path(run_dir)
     for stale in [*run_dir.glob(".checkpoint.pt.*.tmp"), *run_dir.glob(f".{REPLAY_PREFIX}*.tmp")]:
         stale.unlink(missing_ok=True)  # left by a process killed mid-write (a replay one can be 0.7 GB)
-    replay_name = None
+    files = list(replay_base)
     if replay_state is not None:
-        replay_name = f"{REPLAY_PREFIX}{int(train_state['step']):010d}.pt"
-        save_checkpoint(run_dir / replay_name, replay_state)
-    payload = {**payload, "train": {**train_state, "replay_file": replay_name}}
-    path = save_checkpoint(run_dir / "checkpoint.pt", payload)
+        name, k = f"{REPLAY_PREFIX}{int(train_state['step']):010d}.pt", 0
+        while name in files:  # a second checkpoint at the same step (a stop right after a periodic one)
+            k += 1
+            name = f"{REPLAY_PREFIX}{int(train_state['step']):010d}-{k}.pt"
+        save_checkpoint(run_dir / name, replay_state)
+        files.append(name)
+    payload = {**payload, "train": {**train_state, "replay_files": files}}
+    save_checkpoint(run_dir / "checkpoint.pt", payload)
     for old in run_dir.glob(f"{REPLAY_PREFIX}*.pt"):
-        if old.name != replay_name:
+        if old.name not in files:
             old.unlink(missing_ok=True)
-    return path
+    return files
 
 
-def load_run_replay(run_dir: str | os.PathLike, payload: dict[str, Any]) -> dict | None:
-    """The replay state a checkpoint written by ``save_run_checkpoint`` names (``None`` if it names none)."""
-    name = payload.get("train", {}).get("replay_file")
-    return load_checkpoint(Path(run_dir) / name) if name else None
+def run_replay_files(payload: dict[str, Any]) -> list[str]:
+    """The replay files a checkpoint names, in the order they load (one, for checkpoints written before chains)."""
+    train = payload.get("train", {})
+    if "replay_files" in train:
+        return list(train["replay_files"])
+    return [train["replay_file"]] if train.get("replay_file") else []
+
+
+def restore_run_replay(run_dir: str | os.PathLike, payload: dict[str, Any], buffer) -> int:
+    """Load the replay files a checkpoint written by ``save_run_checkpoint`` names into ``buffer``, in order (a
+    whole state, then each delta on top); returns how many were loaded (0: the checkpoint names none)."""
+    files = run_replay_files(payload)
+    for name in files:
+        buffer.load_state_dict(load_checkpoint(Path(run_dir) / name))
+    return len(files)
 
 
 def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict[str, Any]:

@@ -17,7 +17,8 @@ the real score, while the agent learns from clipped rewards); otherwise an episo
 truncated`` and its score is the reward. ``terminated`` stops the bootstrap, ``truncated`` does not.
 
 Resume: a checkpoint holds the agent (nets, optimisers, counters, generators), the replay buffer (in the
-``replay-<step>.pt`` it names), the loop's counters and every callback's state. The environments cannot be
+``replay-<step>.pt`` files it names: a whole copy, then what each later checkpoint added, ``_replay_to_save``), the
+loop's counters and every callback's state. The environments cannot be
 saved: a resumed run starts fresh episodes from reset seeds it has not used, the episodes in progress at the
 checkpoint are dropped (never logged), and rows logged after the checkpoint are dropped and written again.
 """
@@ -39,7 +40,13 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from seeklib.checkpoint import load_checkpoint, load_run_replay, save_checkpoint, save_run_checkpoint
+from seeklib.checkpoint import (
+    load_checkpoint,
+    restore_run_replay,
+    run_replay_files,
+    save_checkpoint,
+    save_run_checkpoint,
+)
 from seeklib.logger import RunLogger
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation episodes use seeds never used for training resets
@@ -203,6 +210,28 @@ class Run:
         self._checkpoint_requested = True
 
 
+#: At most this many replay files in a checkpoint's chain (a whole state and its deltas) before a whole state again.
+MAX_REPLAY_CHAIN = 100
+
+
+def _replay_to_save(buffer, replay: dict) -> tuple[dict | None, list[str], int]:
+    """What a checkpoint writes of the replay buffer: ``(state, chain it continues, rows in the chain's deltas)``.
+
+    The transitions added since the last checkpoint (a ``delta_state_dict``, continuing that checkpoint's chain of
+    replay files) while the chain's deltas hold fewer rows than the buffer has slots and it has fewer than
+    ``MAX_REPLAY_CHAIN`` files; else the whole buffer, starting a new chain. A 1M-step run so writes each
+    transition about once instead of the whole buffer at every checkpoint (2.8 GB each time on Humanoid at 1M).
+    """
+    if buffer is None:
+        return None, [], 0
+    can_continue = (replay["chain"] and replay["added"] is not None and hasattr(buffer, "delta_state_dict")
+                    and buffer.added >= replay["added"])  # fmt: skip
+    new_rows = buffer.added - replay["added"] if can_continue else 0
+    if can_continue and replay["rows"] + new_rows < buffer.capacity and len(replay["chain"]) < MAX_REPLAY_CHAIN:
+        return buffer.delta_state_dict(replay["added"]), replay["chain"], replay["rows"] + new_rows
+    return buffer.state_dict(), [], 0
+
+
 def _buffer(agent):
     return getattr(agent, "buffer", None)
 
@@ -263,7 +292,7 @@ def train(
             whose ``config.json`` differs from this call's (``seeklib.runs.ConfigMismatchError``).
         checkpoint_every: steps between checkpoints (default ``eval_every``, or 10,000 if that is 0).
         log_every: steps between rows of averaged losses in ``progress.csv`` (and one for the last, shorter window).
-        save_buffer: also checkpoint the replay buffer (``replay-<step>.pt``, named by the checkpoint).
+        save_buffer: also checkpoint the replay buffer (``replay-<step>.pt`` files, named by the checkpoint).
         callbacks: more ``Callback`` objects (``SelectBest``, your own), called after the built-in ones.
         stop: a ``seeklib.runs.GracefulStop`` the caller has entered (``train_stacked``: one for all seeds); by
             default ``train`` installs its own, and re-raises Ctrl-C as ``KeyboardInterrupt`` after its checkpoint.
@@ -302,6 +331,8 @@ def train(
 
     logger = None
     step, episodes, wall_before, resumes, first_reset_seed = 0, 0, 0.0, 0, seed
+    # the replay files the last checkpoint names, the buffer's add count then, and the rows its deltas hold
+    replay: dict[str, Any] = {"chain": [], "added": None, "rows": 0}
     if run_dir is not None:
         ckpt = run_dir / "checkpoint.pt"
         logger = RunLogger(run_dir, config, resume=resume and ckpt.exists(), tensorboard=tensorboard,
@@ -312,12 +343,13 @@ def train(
             state = payload["train"]
             step, episodes = int(state["step"]), int(state["episodes"])
             wall_before, resumes = float(state.get("wall_time_s", 0.0)), int(state.get("resumes", 0)) + 1
-            if save_buffer and _buffer(agent) is not None:
-                replay_state = load_run_replay(run_dir, payload)  # the replay-<step>.pt this checkpoint names
-                if replay_state is None and (run_dir / "buffer.pt").exists():  # names none: the old layout
-                    replay_state = load_checkpoint(run_dir / "buffer.pt")
-                if replay_state is not None:
-                    _buffer(agent).load_state_dict(replay_state)
+            buffer = _buffer(agent) if save_buffer else None
+            if buffer is not None:
+                if restore_run_replay(run_dir, payload, buffer):  # the replay files this checkpoint names
+                    replay["chain"], replay["added"] = run_replay_files(payload), getattr(buffer, "added", None)
+                    replay["rows"] = int(state.get("replay_delta_rows", 0))
+                elif (run_dir / "buffer.pt").exists():  # names none: the old layout
+                    buffer.load_state_dict(load_checkpoint(run_dir / "buffer.pt"))
             for hook in hooks:
                 hook.load_state(state.get("callbacks", {}).get(hook.name, {}))
             first_reset_seed = seed + RESUME_SEED_STRIDE * (episodes + 1)  # a fresh episode, not a replay
@@ -343,8 +375,8 @@ def train(
     def checkpoint() -> None:
         if run_dir is None:
             return
-        buffer = _buffer(agent)
-        replay = buffer.state_dict() if save_buffer and buffer is not None else None
+        buffer = _buffer(agent) if save_buffer else None
+        replay_state, base, rows = _replay_to_save(buffer, replay)
         state = {
             "step": run.step,
             "episodes": run.episodes,
@@ -354,8 +386,10 @@ def train(
             "callbacks": {hook.name: hook.state() for hook in hooks},
         }
         # replay-<step>.pt first, then the checkpoint.pt that names it: a kill between the two writes leaves the
-        # previous checkpoint with its own replay file, never a buffer newer than the checkpoint
-        save_run_checkpoint(run_dir, agent.checkpoint(), state, replay)
+        # previous checkpoint with its own replay files, never a buffer newer than the checkpoint
+        state["replay_delta_rows"] = rows
+        replay["chain"] = save_run_checkpoint(run_dir, agent.checkpoint(), state, replay_state, base)
+        replay["added"], replay["rows"] = getattr(buffer, "added", None), rows
         # the run's own training time beside its commit and machine, for the sidecars of the lessons that read it
         timed = {**run_provenance, "step": run.step, "wall_time_s": round(state["wall_time_s"], 1)}
         write_text_atomic(run_dir / "provenance.json", json.dumps(timed, indent=2))

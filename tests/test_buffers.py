@@ -104,6 +104,70 @@ def test_ring_buffer_holds_exactly_the_newest_transitions(capacity, n, prioritiz
     np.testing.assert_array_equal(other.rewards, buf.rewards)
 
 
+def _assert_same(a, b, prioritized):
+    assert (a.pos, a.size, a.added) == (b.pos, b.size, b.added)
+    n = a.size
+    for name in ("rewards", "actions", "terminated", "truncated"):
+        np.testing.assert_array_equal(getattr(a, name)[:n], getattr(b, name)[:n])
+    np.testing.assert_array_equal(a.obs[""][:n], b.obs[""][:n])
+    np.testing.assert_array_equal(a.next_obs[""][:n], b.next_obs[""][:n])
+    if prioritized:
+        np.testing.assert_array_equal(a.tree.leaves[:n], b.tree.leaves[:n])
+        assert (a.max_priority, a.samples_drawn) == (b.max_priority, b.samples_drawn)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    capacity=st.integers(1, 12),
+    segments=st.lists(st.tuples(st.integers(0, 30), st.booleans()), min_size=1, max_size=8),
+    prioritized=st.booleans(),
+)
+def test_a_whole_state_then_its_deltas_rebuild_the_buffer(capacity, segments, prioritized):
+    """A checkpoint chain: after any adds (wrapping the ring or not) and priority updates, the whole state of the
+    first checkpoint and then the delta of each later one (``delta_state_dict(added at the previous one)``), loaded
+    in order into a fresh buffer, give the buffer as it is; a delta loaded out of order fails clearly."""
+    cls = PrioritizedReplayBuffer if prioritized else ReplayBuffer
+    buf = cls(capacity, BOX, DISCRETE, seed=0)
+    chain, since, added = [], None, 0
+    for n, update in segments:
+        for _ in range(n):  # each transition distinct: its reward is its add count
+            buf.add(np.full(3, added, np.float32), added % 4, float(added), np.full(3, added + 1, np.float32),
+                    added % 5 == 0, added % 7 == 0)  # fmt: skip
+            added += 1
+        if update and prioritized and len(buf):
+            buf.update_priorities([0, len(buf) - 1], [2.0 + added, 0.5])
+        chain.append(buf.state_dict() if since is None else buf.delta_state_dict(since))
+        since = buf.added
+    rebuilt = cls(capacity, BOX, DISCRETE, seed=0)
+    for state in chain:
+        rebuilt.load_state_dict(state)
+    _assert_same(rebuilt, buf, prioritized)
+    kept = sorted(int(r) for r in rebuilt.rewards[: len(rebuilt)])
+    assert kept == list(range(max(0, added - capacity), added))  # the newest transitions, each once
+    if len(chain) > 1 and chain[1]["delta_since"] != 0:
+        with pytest.raises(ValueError, match="load the states of a checkpoint's chain in order"):
+            cls(capacity, BOX, DISCRETE, seed=0).load_state_dict(chain[1])  # a delta on an empty buffer
+
+
+def test_a_state_written_before_the_add_count_was_kept_loads_with_a_consistent_count():
+    """``added`` counts from the saved cursors where the state has none: ``size`` while the ring has not wrapped,
+    ``capacity + pos`` after, so a delta taken from the loaded buffer still names the right slots."""
+    for n in (3, 11):
+        buf = ReplayBuffer(8, BOX, DISCRETE, seed=0)
+        fill(buf, n)
+        old = {k: v for k, v in buf.state_dict().items() if k != "added"}
+        other = ReplayBuffer(8, BOX, DISCRETE, seed=0)
+        other.load_state_dict(old)
+        assert other.added % 8 == other.pos == buf.pos and other.added == (3 if n == 3 else 8 + 3)
+        since = other.added
+        for b in (buf, other):
+            fill(b, 2)
+        again = ReplayBuffer(8, BOX, DISCRETE, seed=0)
+        again.load_state_dict(old)
+        again.load_state_dict(other.delta_state_dict(since))
+        np.testing.assert_array_equal(again.rewards, buf.rewards)
+
+
 # ---- the sum tree against a brute-force cumulative sum ----------------------------------------------
 @settings(max_examples=60, deadline=None)
 @given(

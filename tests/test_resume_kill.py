@@ -152,7 +152,7 @@ def test_dqn_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path):
     ckpt = load_checkpoint(run)
     step = int(ckpt["train"]["step"])
     assert 1_000 <= step < total and step % every == 0, (target, step)
-    assert (run / ckpt["train"]["replay_file"]).exists()  # the replay file the checkpoint names, none other
+    assert all((run / f).exists() for f in ckpt["train"]["replay_files"])  # the replay files it names
     with (run / "progress.csv").open("a") as f:
         f.write("3")  # and a row torn by the kill (it may have torn one already): the resume drops it
 
@@ -186,7 +186,7 @@ def test_dqn_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path):
     state = final["state"]
     assert state["steps"] == total and state["updates"] == total - learning_starts + 1  # one schedule, no restart
     _same_weights(state["q"], agent.q.state_dict())
-    assert sorted(p.name for p in run.glob("replay-*.pt")) == [final["train"]["replay_file"]]
+    assert sorted(p.name for p in run.glob("replay-*.pt")) == sorted(final["train"]["replay_files"])  # none other
 
 
 @pytest.mark.slow
@@ -210,7 +210,7 @@ def test_d3qn_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path):
     ckpt = load_checkpoint(run)
     step = int(ckpt["train"]["step"])
     assert 800 <= step < total and step % every == 0, (target, step)
-    assert (run / ckpt["train"]["replay_file"]).exists()
+    assert all((run / f).exists() for f in ckpt["train"]["replay_files"])
     with (run / "progress.csv").open("a") as f:
         f.write("1")
 
@@ -241,9 +241,10 @@ def test_d3qn_killed_with_sigkill_resumes_from_its_checkpoint(tmp_path):
     assert json.loads((run / "provenance.json").read_text())["resumes"] == 1
     # the replay continued (its counter holds every transition since step 0) and so did the updates: learning went
     # on at once, from the loaded buffer, one update per train_freq agent steps
-    replay = load_checkpoint(run / train_state["replay_file"])
+    (replay_file,) = train_state["replay_files"]  # the frame buffer writes no deltas: one whole file
+    replay = load_checkpoint(run / replay_file)
     assert state["env_steps"] == replay["transitions_added"] == total
     assert state["updates"] == ckpt["state"]["updates"] + total // train_freq - step // train_freq
     _same_weights(state["q"], out["agent"].q.state_dict())
     _same_weights(state["q_target"], out["agent"].q_target.state_dict())
-    assert sorted(p.name for p in run.glob("replay-*.pt")) == [train_state["replay_file"]]
+    assert sorted(p.name for p in run.glob("replay-*.pt")) == [replay_file]

@@ -214,14 +214,17 @@ def test_resume_restores_the_counters_generators_and_buffer_of_the_checkpoint(tm
 
 def test_a_replay_file_newer_than_the_checkpoint_is_ignored_on_resume(tmp_path):
     """A kill between the two writes of a checkpoint leaves ``replay-<later step>.pt`` beside a ``checkpoint.pt``
-    that still names the previous one: the resume takes the buffer the checkpoint names, and the next checkpoint
-    removes the orphan."""
+    that still names the previous ones: the resume takes the buffer the checkpoint names, and the next checkpoint
+    replaces the orphan. The first checkpoint holds the whole buffer, each later one the transitions added since
+    (a chain of replay files, loaded in order)."""
     kw = dict(eval_every=0, checkpoint_every=200, progress=False)
     first = agent()
     train(first, make, 800, tmp_path, _stop_at=400, **kw)
     payload = load_checkpoint(tmp_path)
-    assert payload["train"]["replay_file"] == "replay-0000000400.pt"
-    assert sorted(p.name for p in tmp_path.glob("replay-*.pt")) == ["replay-0000000400.pt"]
+    chain = ["replay-0000000200.pt", "replay-0000000400.pt"]
+    assert payload["train"]["replay_files"] == chain and payload["train"]["replay_delta_rows"] == 200
+    assert sorted(p.name for p in tmp_path.glob("replay-*.pt")) == chain
+    assert load_checkpoint(tmp_path / chain[1])["delta_since"] == 200  # the 200 transitions since the first
     assert not (tmp_path / "buffer.pt").exists()
     # the kill between the writes of step 600: its replay file is on disk, its checkpoint never was
     later = agent()
@@ -233,9 +236,47 @@ def test_a_replay_file_newer_than_the_checkpoint_is_ignored_on_resume(tmp_path):
     assert second.buffer.size == 400 != later.buffer.size
     third = agent()
     train(third, make, 600, tmp_path, resume=True, **kw)  # one checkpoint more, at 600
-    assert load_checkpoint(tmp_path)["train"]["replay_file"] == "replay-0000000600.pt"
-    assert sorted(p.name for p in tmp_path.glob("replay-*.pt")) == ["replay-0000000600.pt"]
+    assert load_checkpoint(tmp_path)["train"]["replay_files"] == [*chain, "replay-0000000600.pt"]
+    assert sorted(p.name for p in tmp_path.glob("replay-*.pt")) == [*chain, "replay-0000000600.pt"]
     assert third.buffer.size == load_checkpoint(tmp_path / "replay-0000000600.pt")["size"] == 600
+    fourth = agent()
+    train(fourth, make, 600, tmp_path, resume=True, **kw)  # the chain of three rebuilds the buffer of step 600
+    _assert_same_buffer(fourth.buffer, third.buffer)
+
+
+def test_a_chain_of_replay_files_starts_again_whole_once_its_deltas_would_outgrow_the_buffer(tmp_path):
+    """Deltas accumulate until they would hold as many rows as the buffer has slots (a ring buffer that wrapped
+    rewrites old slots): then the checkpoint writes the whole buffer and the old files go."""
+    kw = dict(eval_every=0, checkpoint_every=200, progress=False)
+    small = agent(buffer_size=500)
+    train(small, make, 1_000, tmp_path, **kw)  # checkpoints at 200 (whole), 400, 600 (deltas), 800 (whole), 1,000
+    payload = load_checkpoint(tmp_path)
+    assert payload["train"]["replay_files"] == ["replay-0000000800.pt", "replay-0000001000.pt"]
+    assert sorted(p.name for p in tmp_path.glob("replay-*.pt")) == payload["train"]["replay_files"]
+    again = agent(buffer_size=500)
+    train(again, make, 1_000, tmp_path, resume=True, **kw)
+    _assert_same_buffer(again.buffer, small.buffer)
+
+
+def test_a_checkpoint_of_the_single_replay_file_layout_still_resumes(tmp_path):
+    """Checkpoints written before replay chains name one whole replay file (``replay_file``): they resume, and the
+    next checkpoint continues from that file with a delta."""
+    kw = dict(eval_every=0, checkpoint_every=200, progress=False)
+    first = agent()
+    train(first, make, 800, tmp_path, _stop_at=400, **kw)
+    payload = load_checkpoint(tmp_path)
+    for name in payload["train"].pop("replay_files"):
+        (tmp_path / name).unlink()
+    payload["train"].pop("replay_delta_rows")
+    save_checkpoint(tmp_path / "replay-0000000400.pt", first.buffer.state_dict())  # as the old loop wrote it
+    save_checkpoint(
+        tmp_path / "checkpoint.pt", {**payload, "train": {**payload["train"], "replay_file": "replay-0000000400.pt"}}
+    )
+    second = agent()
+    train(second, make, 400, tmp_path, resume=True, **kw)
+    _assert_same_buffer(second.buffer, first.buffer)
+    train(agent(), make, 600, tmp_path, resume=True, **kw)
+    assert load_checkpoint(tmp_path)["train"]["replay_files"] == ["replay-0000000400.pt", "replay-0000000600.pt"]
 
 
 def test_an_old_run_directory_with_buffer_pt_still_resumes(tmp_path):
@@ -244,13 +285,16 @@ def test_an_old_run_directory_with_buffer_pt_still_resumes(tmp_path):
     first = agent()
     train(first, make, 800, tmp_path, _stop_at=400, **kw)
     payload = load_checkpoint(tmp_path)
-    (tmp_path / payload["train"].pop("replay_file")).rename(tmp_path / "buffer.pt")
+    for name in payload["train"].pop("replay_files"):
+        (tmp_path / name).unlink()
+    save_checkpoint(tmp_path / "buffer.pt", first.buffer.state_dict())
     save_checkpoint(tmp_path / "checkpoint.pt", payload)
     second = agent()
     train(second, make, 400, tmp_path, resume=True, **kw)
     _assert_same_buffer(second.buffer, first.buffer)
     train(agent(), make, 600, tmp_path, resume=True, **kw)  # the next checkpoint moves the run to the new layout
     assert not (tmp_path / "buffer.pt").exists() and (tmp_path / "replay-0000000600.pt").exists()
+    assert load_checkpoint(tmp_path)["train"]["replay_files"] == ["replay-0000000600.pt"]  # a whole one
 
 
 def test_provenance_json_keeps_the_runs_own_training_time_across_a_resume(tmp_path):

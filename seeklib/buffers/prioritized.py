@@ -89,12 +89,16 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         self.tree.update(indices, p)
         self.max_priority = max(self.max_priority, float(p.max(initial=0.0)))
 
+    def _priority_state(self) -> dict:
+        # every priority, also in a delta: updates change the priorities of old slots too (8 bytes a slot)
+        return {"priorities": torch.from_numpy(self.tree.leaves[: self.size].copy()),
+                "max_priority": self.max_priority, "samples_drawn": self.samples_drawn}  # fmt: skip
+
     def state_dict(self) -> dict:
-        state = super().state_dict()
-        state["priorities"] = torch.from_numpy(self.tree.leaves[: self.size].copy())
-        state["max_priority"] = self.max_priority
-        state["samples_drawn"] = self.samples_drawn
-        return state
+        return {**super().state_dict(), **self._priority_state()}
+
+    def delta_state_dict(self, since: int) -> dict:
+        return {**super().delta_state_dict(since), **self._priority_state()}
 
     def load_state_dict(self, state: dict) -> None:
         super().load_state_dict(state)

@@ -86,6 +86,7 @@ class ReplayBuffer:
         self.truncated = np.zeros(n, np.float32)
         self.pos = 0  # next slot to write
         self.size = 0  # number of valid transitions
+        self.added = 0  # transitions ever added (pos == added % capacity): what a delta checkpoint counts from
         self.rng = np.random.default_rng(seed)
 
     def __len__(self) -> int:
@@ -120,6 +121,7 @@ class ReplayBuffer:
         self.truncated[i] = float(truncated)
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+        self.added += 1
         self._on_add(i)
         return i
 
@@ -160,28 +162,53 @@ class ReplayBuffer:
         return self._gather(idx, np.ones(batch_size, np.float32))
 
     # ---- checkpointing: plain tensors only, so torch.load(weights_only=True) accepts it ----
-    def state_dict(self) -> dict:
-        n = self.size
+    def _rows(self, idx) -> dict:
+        """The per-slot arrays at slots ``idx`` (a slice or an index array), as tensors."""
         return {
-            "obs": {k: torch.from_numpy(v[:n].copy()) for k, v in self.obs.items()},
-            "next_obs": {k: torch.from_numpy(v[:n].copy()) for k, v in self.next_obs.items()},
-            "actions": torch.from_numpy(self.actions[:n].copy()),
-            "rewards": torch.from_numpy(self.rewards[:n].copy()),
-            "terminated": torch.from_numpy(self.terminated[:n].copy()),
-            "truncated": torch.from_numpy(self.truncated[:n].copy()),
-            "pos": self.pos,
-            "size": self.size,
+            "obs": {k: torch.from_numpy(v[idx].copy()) for k, v in self.obs.items()},
+            "next_obs": {k: torch.from_numpy(v[idx].copy()) for k, v in self.next_obs.items()},
+            "actions": torch.from_numpy(self.actions[idx].copy()),
+            "rewards": torch.from_numpy(self.rewards[idx].copy()),
+            "terminated": torch.from_numpy(self.terminated[idx].copy()),
+            "truncated": torch.from_numpy(self.truncated[idx].copy()),
         }
 
+    def state_dict(self) -> dict:
+        """The whole buffer: slots ``[0, size)`` and the cursors."""
+        return {**self._rows(slice(0, self.size)), "pos": self.pos, "size": self.size, "added": self.added}
+
+    def delta_state_dict(self, since: int) -> dict:
+        """What changed since the buffer had ``added == since``: the slots written since then (the last
+        ``added - since`` adds, at most ``capacity``), with their indices, and the cursors. Loaded with
+        ``load_state_dict`` on top of the state it continues (a full one, then every delta in order), it gives the
+        buffer as it is now: a checkpoint of a long run writes its new transitions, not the whole buffer again."""
+        if not 0 <= since <= self.added:
+            raise ValueError(f"since must be in [0, added = {self.added}], got {since}")
+        count = min(self.added - since, self.capacity)
+        slots = (np.arange(self.added - count, self.added) % self.capacity).astype(np.int64)
+        return {**self._rows(slots), "slots": torch.from_numpy(slots), "delta_since": int(since), "pos": self.pos,
+                "size": self.size, "added": self.added}  # fmt: skip
+
     def load_state_dict(self, state: dict) -> None:
+        """A ``state_dict`` (the whole buffer) or a ``delta_state_dict`` (its slots written over this buffer's, which
+        must hold the state the delta continues: ``added == delta_since``)."""
         n = int(state["size"])
         if n > self.capacity:
             raise ValueError(f"saved buffer holds {n} transitions but capacity is {self.capacity}")
+        if "delta_since" in state:
+            if int(state["delta_since"]) != self.added:
+                raise ValueError(f"this replay delta continues a buffer with {int(state['delta_since'])} adds, not "
+                                 f"{self.added}: load the states of a checkpoint's chain in order")  # fmt: skip
+            idx = state["slots"].numpy()
+        else:
+            idx = slice(0, n)
         for key in self._obs_layout:
-            self.obs[key][:n] = state["obs"][key].numpy()
-            self.next_obs[key][:n] = state["next_obs"][key].numpy()
-        self.actions[:n] = state["actions"].numpy()
-        self.rewards[:n] = state["rewards"].numpy()
-        self.terminated[:n] = state["terminated"].numpy()
-        self.truncated[:n] = state["truncated"].numpy()
+            self.obs[key][idx] = state["obs"][key].numpy()
+            self.next_obs[key][idx] = state["next_obs"][key].numpy()
+        self.actions[idx] = state["actions"].numpy()
+        self.rewards[idx] = state["rewards"].numpy()
+        self.terminated[idx] = state["terminated"].numpy()
+        self.truncated[idx] = state["truncated"].numpy()
         self.pos, self.size = int(state["pos"]), n
+        # a state written before ``added`` was kept: any count with pos == added % capacity serves the deltas
+        self.added = int(state["added"]) if "added" in state else (n if n < self.capacity else self.capacity + self.pos)
