@@ -89,13 +89,19 @@ def _hours(seconds: float | None) -> str:
 
 
 def format_status(rows: list[dict[str, Any]]) -> str:
-    """The rows of ``run_status`` as a fixed-width table, one line per run."""
+    """The rows of ``run_status`` as a fixed-width table, one line per run, and a line adding up the time to go."""
     lines = [f"{'run':<34} {'state':<9} {'step':>19} {'last evaluation':>22} {'steps/s':>8} {'to go':>7}"]
     for r in rows:
         done = f"{r['step']:,}/{r['total_steps']:,}" if r["total_steps"] else f"{r['step']:,}"
         ev = f"{r['last_eval'][1]:,.1f} @ {r['last_eval'][0]:,}" if r["last_eval"] else "—"
         speed = f"{r['steps_per_s']:.0f}" if r["steps_per_s"] else "?"
         lines.append(f"{r['name'][:34]:<34} {r['state']:<9} {done:>19} {ev:>22} {speed:>8} {_hours(r['eta_s']):>7}")
+    left = [r for r in rows if r["state"] != "done"]
+    if left:  # what is left in all, for planning the sittings: runs not started have no directory yet
+        known = [r["eta_s"] for r in left if r["eta_s"] is not None]
+        unknown = f", {len(left) - len(known)} at an unknown speed" if len(known) < len(left) else ""
+        lines.append(f"{len(left)} run(s) not done{unknown}: {_hours(sum(known))} of training to go added up, one core "
+                     "each (runs not started yet have no directory and are not counted)")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -44,7 +44,10 @@ def test_each_state_its_step_last_evaluation_speed_and_time_to_go(tmp_path):
     )
     assert by_name["d"]["state"] == "elsewhere" and by_name["d"]["holder"] == "pid 1 on some-other-host"
     table = format_status([run_status(d) for d in (training, stopped, done, far)]).splitlines()
-    assert len(table) == 5 and table[1].split()[:3] == ["a", "training", "5,000/20,000"] and "0:05" in table[1]
+    assert len(table) == 6 and table[1].split()[:3] == ["a", "training", "5,000/20,000"] and "0:05" in table[1]
+    # 300 s + 160 s + 90 s (d: 9,000 steps at 100/s) = 550 s, about 0:09
+    assert table[5].startswith("3 run(s) not done: 0:09 of training to go added up")
+    assert len(format_status([run_status(done)]).splitlines()) == 2  # nothing left: no such line
 
 
 def test_the_command_names_a_missing_folder(tmp_path, capsys):
