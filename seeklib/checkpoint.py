@@ -89,6 +89,12 @@ def restore_run_replay(run_dir: str | os.PathLike, payload: dict[str, Any], buff
     """Load the replay files a checkpoint written by ``save_run_checkpoint`` names into ``buffer``, in order (a
     whole state, then each delta on top); returns how many were loaded (0: the checkpoint names none)."""
     files = run_replay_files(payload)
+    missing = [name for name in files if not (Path(run_dir) / name).exists()]
+    if missing:
+        raise CheckpointError(
+            f"{run_dir}: its checkpoint names the replay files {', '.join(files)}, and {', '.join(missing)} "
+            "is not there: a run directory is copied whole (checkpoint.pt with every replay-*.pt it names)"
+        )
     for name in files:
         buffer.load_state_dict(load_checkpoint(Path(run_dir) / name))
     return len(files)

@@ -242,6 +242,9 @@ def test_a_replay_file_newer_than_the_checkpoint_is_ignored_on_resume(tmp_path):
     fourth = agent()
     train(fourth, make, 600, tmp_path, resume=True, **kw)  # the chain of three rebuilds the buffer of step 600
     _assert_same_buffer(fourth.buffer, third.buffer)
+    (tmp_path / chain[1]).unlink()  # a run directory copied without one file of its chain
+    with pytest.raises(CheckpointError, match="replay-0000000400.pt is not there"):
+        train(agent(), make, 600, tmp_path, resume=True, **kw)
 
 
 def test_a_chain_of_replay_files_starts_again_whole_once_its_deltas_would_outgrow_the_buffer(tmp_path):
