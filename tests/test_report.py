@@ -390,3 +390,22 @@ def test_a_reader_table_takes_settings_from_dicts_and_seeds_from_records():
         "| r | x |\n| --- | --- |\n| a | 1 |"
     )
     assert values.setting_table({}, spec) is None
+
+
+def test_a_target_is_judged_only_once_its_runs_reach_their_budget(project):
+    """A headline measured while its runs still train (``complete`` false for that task) is shown, but its target
+    reads *not judged yet*, in the comparison table and the conclusions; the other task of the lesson is judged."""
+    fig = full(project)
+    side = json.loads((fig / "06_td3_mujoco.json").read_text())
+    side["metrics"].update(hopper_eval_return=2641.3, humanoid_eval_return=247.8,
+                           complete={"Hopper-v5": True, "Humanoid-v5": False})  # fmt: skip
+    (fig / "06_td3_mujoco.json").write_text(json.dumps(side))
+    report.write_readme(project)
+    text = (project / "report" / "README.md").read_text()
+    assert "| Hopper-v5 | TD3 | 2,641.3 |" in text and "≥ 3,400: **not met**" in text
+    assert "| Humanoid-v5 | TD3 | 247.8 |" in text and "≥ 5,000: not judged yet (its runs are still training)" in text
+    assert "≥ 5,000: **not met**" not in text
+    side["metrics"]["complete"] = {"Hopper-v5": True, "Humanoid-v5": True}
+    (fig / "06_td3_mujoco.json").write_text(json.dumps(side))
+    report.write_readme(project)
+    assert "≥ 5,000: **not met**" in (project / "report" / "README.md").read_text()

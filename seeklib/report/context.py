@@ -22,6 +22,7 @@ from seeklib.report.spec import (
     REQUIRED_METRICS,
     ROOT,
     SEED_RESULTS,
+    TARGET_TASKS,
     TARGETS,
 )
 from seeklib.report.values import (
@@ -281,7 +282,8 @@ class ReportContext:
         return "\n".join(out)
 
     def target(self, lesson: str, name: str) -> str:
-        """``≥ 2,500: met`` / ``not met`` / ``not yet measured`` for a metric with a target in ``TARGETS``."""
+        """``≥ 2,500: met`` / ``not met`` / ``not yet measured`` for a metric with a target in ``TARGETS``; ``not judged
+        yet`` while the task's runs are still training (``complete`` false for it, ``TARGET_TASKS``)."""
         stem = lesson_of(lesson)
         if (stem, name) not in TARGETS:
             return "—"
@@ -291,6 +293,9 @@ class ReportContext:
         v = scalar_of(self.value(stem, name))
         if v is None:
             return f"{label}: {MISSING}"
+        done = ((self.results(stem) or {}).get("metrics") or {}).get("complete")  # one flag, or one per task
+        if (done.get(TARGET_TASKS.get((stem, name))) if isinstance(done, dict) else done) is False:
+            return f"{label}: not judged yet (its runs are still training)"
         return f"{label}: {'met' if v >= bound else '**not met**'}"
 
     def benchmark_d3qn(self) -> str:

@@ -324,3 +324,12 @@ TARGETS: dict[tuple[str, str], tuple[str, float]] = {
     ("06_td3_mujoco", "hopper_eval_return"): (">=", 3400.0),
     ("06_td3_mujoco", "humanoid_eval_return"): (">=", 5000.0),
 }
+
+# The task of each target inside its lesson's ``complete`` (a dict per task, or one flag for the lesson): a target
+# is judged only once that task's runs have reached their budget, never on a number measured along the way.
+TARGET_TASKS: dict[tuple[str, str], str] = {
+    ("05_d3qn_atari", "pong_eval_return"): "PongNoFrameskip-v4",
+    ("05_d3qn_atari", "breakout_eval_return"): "BreakoutNoFrameskip-v4",
+    ("06_td3_mujoco", "hopper_eval_return"): "Hopper-v5",
+    ("06_td3_mujoco", "humanoid_eval_return"): "Humanoid-v5",
+}
