@@ -80,8 +80,9 @@ def plot_band(
     seeds: bool = True,
     **kwargs,
 ):
-    """Draw every run of ``y`` thin, their mean thick, and a shaded 95 % bootstrap interval of the mean over
-    runs (``seeklib.stats.seed_band``); returns the final mean (or nan).
+    """Draw every run of ``y`` thin over its own steps, their mean thick and a shaded 95 % bootstrap interval of the
+    mean over runs (``seeklib.stats.seed_band``) over the steps every run has reached; returns the final mean (or
+    nan).
 
     The band resamples whole runs, so it never leaves the range of the runs' values at any point (a Student-t
     band over 3 seeds reached returns no run had). ``bounds`` also clips it to the values ``y`` can take
@@ -97,9 +98,11 @@ def plot_band(
     if "linewidth" not in kwargs:
         kwargs.setdefault("lw", 2.0)
     (line,) = ax.plot(grid, mean, label=f"{label} (n={n})" if label else None, color=color, **kwargs)
-    if seeds and n > 1:
-        for run in values:
-            ax.plot(grid, run, color=line.get_color(), lw=0.7, alpha=0.45, zorder=line.get_zorder() - 0.1)
+    if seeds and n > 1:  # each run over its own steps: a seed still training ahead of the others shows how far it got
+        for f in frames:
+            own_grid, own = aligned([f], x, y, smooth=smooth)
+            if own.size:
+                ax.plot(own_grid, own[0], color=line.get_color(), lw=0.7, alpha=0.45, zorder=line.get_zorder() - 0.1)
     ax.fill_between(grid, lo, hi, alpha=0.18, color=line.get_color(), linewidth=0)
     ax.set_xlabel(x)
     ax.set_ylabel(y)

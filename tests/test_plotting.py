@@ -44,6 +44,27 @@ def test_band_stays_within_the_seeds_values():
     plt.close(fig)
 
 
+def test_a_run_ahead_of_the_others_is_drawn_to_its_end_and_the_mean_only_where_all_are():
+    """Seeds still training stand at different steps: each thin line ends at its own last step, the mean and the
+    band at the last step every run has reached; with equal ranges the thin lines are the aligned runs."""
+    steps = np.arange(0, 100_000, 5_000)
+    frames = [pd.DataFrame({"step": steps, "eval_return_mean": steps / 100.0}),
+              pd.DataFrame({"step": steps[:5], "eval_return_mean": np.full(5, 7.0)})]  # fmt: skip
+    fig, ax = plt.subplots()
+    final = plot_band(ax, frames, label="TD3")
+    mean, *thin = ax.get_lines()
+    assert mean.get_xdata()[-1] == 20_000 and final == pytest.approx((200.0 + 7.0) / 2)
+    assert sorted(line.get_xdata()[-1] for line in thin) == [20_000, 95_000]
+    assert band_vertices(ax)[:, 0].max() == 20_000
+    plt.close(fig)
+    fig, ax = plt.subplots()
+    plot_band(ax, three_seeds())
+    grid, values = aligned(three_seeds(), "step", "eval_return_mean")
+    for line, run in zip(ax.get_lines()[1:], values):
+        assert np.array_equal(line.get_xdata(), grid) and np.allclose(line.get_ydata(), run)
+    plt.close(fig)
+
+
 def test_band_bounds_and_single_seed():
     frames = three_seeds()
     fig, ax = plt.subplots()
