@@ -398,12 +398,15 @@ def test_a_target_is_judged_only_once_its_runs_reach_their_budget(project):
     fig = full(project)
     side = json.loads((fig / "06_td3_mujoco.json").read_text())
     side["metrics"].update(hopper_eval_return=2641.3, humanoid_eval_return=247.8,
+                           seeds={"Hopper-v5": [0, 1, 2], "Humanoid-v5": [0, 1]},
                            complete={"Hopper-v5": True, "Humanoid-v5": False})  # fmt: skip
     (fig / "06_td3_mujoco.json").write_text(json.dumps(side))
     report.write_readme(project)
     text = (project / "report" / "README.md").read_text()
-    assert "| Hopper-v5 | TD3 | 2,641.3 |" in text and "≥ 3,400: **not met**" in text
-    assert "| Humanoid-v5 | TD3 | 247.8 |" in text and "≥ 5,000: not judged yet (its runs are still training)" in text
+    assert "| Hopper-v5 | TD3 | 2,641.3 (3 of 3 seeds) |" in text and "≥ 3,400: **not met**" in text
+    assert "| Humanoid-v5 | TD3 | 247.8 (2 of 3 seeds; still training) |" in text
+    assert "≥ 5,000: not judged yet (its runs are still training)" in text
+    assert "247.8 (2 of 3 seeds; still training) on Humanoid after" in " ".join(text.split())  # the abstract too
     assert "≥ 5,000: **not met**" not in text
     side["metrics"]["complete"] = {"Hopper-v5": True, "Humanoid-v5": True}
     (fig / "06_td3_mujoco.json").write_text(json.dumps(side))

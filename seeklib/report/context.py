@@ -275,6 +275,8 @@ class ReportContext:
             ours, target = self.metric(lesson, name), self.target(lesson, name)
             if lesson == "05" and ours != MISSING:  # Atari's headline is over the seeds that reached the budget
                 ours += self._atari_seed_count(task)
+            if lesson == "06" and ours != MISSING:  # MuJoCo's over the seeds found, compared where all have been
+                ours += self.mujoco_seeds(task)
             out.append(
                 f"| {task} | {method} | {ours} | {budget} | {target} | "
                 f"{seed['value']} | {seed['budget']} | {anchor['value']}{source} | {anchor['budget']} |"
@@ -338,6 +340,18 @@ class ReportContext:
         _, done, budgeted = self._atari_game(game)
         return f" ({len(done)} of {budgeted} seeds)" if done else ""
 
+    def mujoco_seeds(self, env_id: str) -> str:
+        """``" (2 of 3 seeds; still training)"``: how many seeds lesson 06's headline for ``env_id`` is a mean over,
+        of the seeds its sidecar budgets, and whether they are still training; empty if unknown."""
+        res = self.results("06") or {}
+        metrics = res.get("metrics") or {}
+        found, done = metrics.get("seeds"), metrics.get("complete")
+        found = found.get(env_id) if isinstance(found, dict) else found
+        done = done.get(env_id) if isinstance(done, dict) else done
+        if not isinstance(found, list) or not res.get("seeds"):
+            return ""
+        return f" ({len(found)} of {len(res['seeds'])} seeds{'; still training' if done is False else ''})"
+
     def atari_seeds(self, game: str) -> str:
         """``", the mean over ..."``: which seeds lesson 05's headline score of ``game`` is a mean over, each seed's
         score, the 95 % bootstrap interval over them, and the seeds still short of the budget (their last
@@ -389,7 +403,7 @@ def render(
     ctx = ReportContext(source, image_base, root)
     names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "key_results",
                                           "provenance_table", "comparison_table", "target", "anchor",
-                                          "errata_table", "benchmark_d3qn", "atari_seeds")}  # fmt: skip
+                                          "errata_table", "benchmark_d3qn", "atari_seeds", "mujoco_seeds")}  # fmt: skip
     text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES, repo=repo_base)
     ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
     return ctx.render
