@@ -118,13 +118,38 @@ def test_max_average_return_is_the_best_point_of_the_mean_curve_over_shared_step
 def test_recent_evaluations_summarise_a_seeds_last_evaluations():
     """By hand: evaluations 100, 500, 300, 700 at steps 5k-20k; the last 3 are 500, 300, 700: mean 500, sample sd
     sqrt(((0)^2 + (-200)^2 + 200^2) / 2) = 200, min 300, max 700, from step 10k. Unsorted rows count by step; a
-    window longer than the run takes every row, one row has sd 0."""
+    window longer than the run takes every row, one row has sd 0.
+
+    Slope of the last 3, x = step / 100k = 0.10, 0.15, 0.20 (dx = -0.05, 0, 0.05; y - 500 = 0, -200, 200):
+    (0.05 * 200) / 0.005 = 2,000 per 100k steps; residuals y - 500 - 2000 dx = 100, -200, 100, so se =
+    sqrt(60,000 / 1 / 0.005) = 3,464.1: not rising beyond its noise. Below 3 rows there is no slope."""
     import pandas as pd
 
     curve = pd.DataFrame({"step": [20_000, 5_000, 15_000, 10_000], "eval_return_mean": [700.0, 100.0, 300.0, 500.0]})
-    assert xp.recent_evaluations(curve, last=3) == {"mean": 500.0, "sd": 200.0, "min": 300.0, "max": 700.0,
-                                                     "from_step": 10_000, "n": 3}  # fmt: skip
+    three = xp.recent_evaluations(curve, last=3)
+    assert {k: three[k] for k in ("mean", "sd", "min", "max", "from_step", "n")} == {
+        "mean": 500.0, "sd": 200.0, "min": 300.0, "max": 700.0, "from_step": 10_000, "n": 3}  # fmt: skip
+    assert math.isclose(three["slope_per_100k"], 2_000.0) and math.isclose(three["slope_se"], 1.2e7**0.5)
+    assert xp.trend(three) == "flat"
     whole = xp.recent_evaluations(curve, last=20)
     assert whole["n"] == 4 and whole["from_step"] == 5_000 and whole["mean"] == 400.0
     assert xp.recent_evaluations(curve, last=1) == {"mean": 700.0, "sd": 0.0, "min": 700.0, "max": 700.0,
-                                                     "from_step": 20_000, "n": 1}  # fmt: skip
+                                                     "from_step": 20_000, "n": 1, "slope_per_100k": None,
+                                                     "slope_se": None}  # fmt: skip
+    assert xp.trend(xp.recent_evaluations(curve, last=2)) == "flat"
+
+
+def test_trend_needs_a_slope_beyond_its_noise():
+    """A straight climb of 100 per 5,000 steps (2,000 per 100k) with small alternating noise is rising; a flat
+    curve with the same noise is flat; the mirrored climb is falling."""
+    import numpy as np
+    import pandas as pd
+
+    steps = np.arange(1, 21) * 5_000
+    wiggle = np.where(np.arange(20) % 2, 30.0, -30.0)
+    climb = xp.recent_evaluations(pd.DataFrame({"step": steps, "eval_return_mean": 1_000 + steps / 50 + wiggle}))
+    assert math.isclose(climb["slope_per_100k"], 2_000.0, rel_tol=0.02) and xp.trend(climb) == "rising"
+    flat = xp.recent_evaluations(pd.DataFrame({"step": steps, "eval_return_mean": 1_000 + wiggle}))
+    assert abs(flat["slope_per_100k"]) < 2 * flat["slope_se"] and xp.trend(flat) == "flat"
+    fall = xp.recent_evaluations(pd.DataFrame({"step": steps, "eval_return_mean": 3_000 - steps / 50 + wiggle}))
+    assert xp.trend(fall) == "falling"

@@ -112,12 +112,33 @@ def recent_evaluations(curve: pd.DataFrame, last: int = 20) -> dict[str, float]:
     """One seed's last ``last`` evaluations (20 = the last 100k steps at one every 5,000): how far its final
     evaluation is one draw of a curve that still moves. Returns ``mean``, ``sd`` (sample standard deviation; 0 for
     one row), ``min``, ``max`` of ``eval_return_mean`` over those rows, ``from_step`` (the first of them) and ``n``
-    (fewer than ``last`` when the run has fewer evaluations)."""
+    (fewer than ``last`` when the run has fewer evaluations), and whether the curve still climbs there:
+    ``slope_per_100k``, the least-squares slope of return on step in return per 100,000 steps, with ``slope_se``,
+    its standard error (residual variance on ``n - 2`` degrees of freedom); both None below 3 rows."""
     rows = curve.sort_values("step").tail(last)
     window = rows["eval_return_mean"]
-    return {"mean": float(window.mean()), "sd": float(window.std()) if len(window) > 1 else 0.0,
-            "min": float(window.min()), "max": float(window.max()), "from_step": int(rows["step"].iloc[0]),
-            "n": len(window)}  # fmt: skip
+    out = {"mean": float(window.mean()), "sd": float(window.std()) if len(window) > 1 else 0.0,
+           "min": float(window.min()), "max": float(window.max()), "from_step": int(rows["step"].iloc[0]),
+           "n": len(window), "slope_per_100k": None, "slope_se": None}  # fmt: skip
+    if len(window) >= 3:
+        x = rows["step"].to_numpy(float) / 1e5
+        y = window.to_numpy(float)
+        dx = x - x.mean()
+        slope = float(dx @ (y - y.mean()) / (dx @ dx))
+        residual = y - y.mean() - slope * dx
+        out["slope_per_100k"] = slope
+        out["slope_se"] = float(((residual @ residual) / (len(y) - 2) / (dx @ dx)) ** 0.5)
+    return out
+
+
+def trend(recent: dict[str, float]) -> str:
+    """Which way a ``recent_evaluations`` window moves: "rising" or "falling" where its slope lies more than two
+    standard errors from 0 (about a two-sided 5 % test of "flat", assuming independent evaluation noise), else
+    "flat" (no slope measurable beyond the noise, which includes too few rows for a slope)."""
+    slope, se = recent.get("slope_per_100k"), recent.get("slope_se")
+    if slope is None or abs(slope) <= 2 * se:
+        return "flat"
+    return "rising" if slope > 0 else "falling"
 
 
 def bf16_update_error(agent, batches: int = 30, batch_size: int = 256, seed: int = 0) -> dict[str, float]:
