@@ -280,6 +280,7 @@ READER_TABLES: dict[str, list[dict[str, Any]]] = {
                     "recent_eval_per_seed/mean": ("last 20 evaluations: mean", "return"),
                     "recent_eval_per_seed/sd": ("last 20: sd", "return"),
                     "recent_eval_per_seed/slope_per_100k": ("last 20: slope per 100k steps", "return"),
+                    "recent_eval_per_seed/slope_se": ("its standard error", "return"),
                     "final_eval_per_seed/best": ("best evaluation of the run", "return")},
         "rows": {},
     }],
