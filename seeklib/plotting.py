@@ -107,3 +107,47 @@ def plot_band(
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     return float(mean[-1])
+
+
+def label_ends(ax, ends: Sequence[tuple[float, float, str]], gap_pt: float = 9.0, fontsize: float = 7) -> list:
+    """Write each ``(x, y, text)`` of ``ends`` (e.g. every seed's last evaluation) just right of its point, in data
+    units of ``ax``; returns the text artists.
+
+    Labels whose points lie near each other (within 8 % of the x-axis' span) are spread upwards until they are
+    ``gap_pt`` points apart (a moved label gets a thin line to its point), and the x-axis is widened on the right
+    only, so that every label ends inside the axes. Call it after everything else is drawn: it reads the final
+    y-limits.
+    """
+    if not ends:
+        return []
+    fig = ax.figure
+    x0, x1 = ax.get_xlim()
+    near = 0.08 * (x1 - x0)
+    px_per_pt = fig.dpi / 72.0
+    placed: list[tuple[float, float]] = []  # (x, display y in pixels) of the labels already set
+    texts = []
+    for x, y, text in sorted(ends, key=lambda e: e[1]):
+        y_px = ax.transData.transform((x, y))[1]
+        target = y_px
+        for px, py in placed:
+            if abs(px - x) < near and target < py + gap_pt * px_per_pt:
+                target = py + gap_pt * px_per_pt
+        placed.append((x, target))
+        moved = target - y_px > 0.5
+        texts.append(ax.annotate(
+            text, (x, y), xytext=(4, (target - y_px) / px_per_pt), textcoords="offset points", va="center",
+            fontsize=fontsize, arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.5"} if moved else None,
+        ))  # fmt: skip
+    # widen on the right until the longest label fits: a label w pixels wide after a point at x needs
+    # x + k (right - x0) <= right with k = (4 pt + w) / axes width, i.e. right >= (x - k x0) / (1 - k)
+    from matplotlib.text import Text
+
+    renderer = fig.canvas.get_renderer()
+    width_px = ax.get_window_extent(renderer).width
+    right = x1
+    for (x, _, _), t in zip(sorted(ends, key=lambda e: e[1]), texts):
+        k = (4 * px_per_pt + Text.get_window_extent(t, renderer).width) / width_px  # the text, not its line
+        if k < 1:
+            right = max(right, (x - k * x0) / (1 - k))
+    ax.set_xlim(x0, right)
+    return texts

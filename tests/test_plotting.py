@@ -1,4 +1,5 @@
-"""``plot_band``: every seed thin, the mean thick, and a bootstrap band that stays within the seeds' values."""
+"""``plot_band``: every seed thin, the mean thick, and a bootstrap band that stays within the seeds' values;
+``label_ends``: end labels that neither overlap nor leave the axes."""
 
 from __future__ import annotations
 
@@ -6,8 +7,9 @@ import matplotlib.pyplot as plt  # tests/conftest.py sets MPLBACKEND=Agg
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.text import Text
 
-from seeklib.plotting import aligned, mean_ci, plot_band
+from seeklib.plotting import aligned, label_ends, mean_ci, plot_band
 from seeklib.stats import seed_band
 
 
@@ -82,3 +84,26 @@ def test_seed_band_brackets_the_mean_and_is_reproducible():
     assert np.all(low <= mean) and np.all(mean <= high)
     assert np.all(low >= values.min(axis=0)) and np.all(high <= values.max(axis=0))
     assert np.array_equal(seed_band(values)[1], low)  # a fixed seed: the same band every time
+
+
+def test_end_labels_do_not_overlap_and_fit_inside_the_axes():
+    """Two seeds ending 60 apart at 1M steps on a 0-3,500 axis (the collision seen in lesson 06), one far below and
+    one ending early: every label box is disjoint from the others and lies inside the axes; the left limit stays."""
+    fig, ax = plt.subplots(figsize=(5, 3))
+    ax.plot([0, 1_000_000], [0, 3_500])
+    ends = [(1_000_000, 3_319.0, "seed 0: 3,319"), (1_000_000, 3_261.0, "seed 1: 3,261"),
+            (1_000_000, 1_344.0, "seed 2: 1,344"), (340_000, 1_407.0, "seed 3: 1,407")]  # fmt: skip
+    left = ax.get_xlim()[0]
+    texts = label_ends(ax, ends)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [Text.get_window_extent(t, renderer) for t in texts]  # the text only, not the line to its point
+    inside = ax.get_window_extent(renderer)
+    for i, a in enumerate(boxes):
+        assert inside.x0 <= a.x0 and a.x1 <= inside.x1 + 0.5 and inside.y0 <= a.y0 and a.y1 <= inside.y1
+        for b in boxes[i + 1 :]:
+            assert not a.overlaps(b)
+    assert ax.get_xlim()[0] == left and ax.get_xlim()[1] > 1_000_000
+    assert [t.get_text() for t in texts] == ["seed 2: 1,344", "seed 3: 1,407", "seed 1: 3,261", "seed 0: 3,319"]
+    plt.close(fig)
+    assert label_ends(ax, []) == []
