@@ -50,7 +50,7 @@ BUDGETS["00_source_seeking_env"] = {
 
 # ---- 01_experience_replay -----------------------------------------------------------------------
 # DQN on CartPole-v1: online (a buffer no larger than a batch) vs replay buffers of several sizes, and
-# prioritized vs uniform replay. ~500 env steps/s per run on one core of this machine.
+# prioritized vs uniform replay. How long the runs trained: the `training` of figures/01_experience_replay.json.
 BUDGETS["01_experience_replay"] = {
     "smoke": {
         "total_steps": 600,
@@ -115,6 +115,8 @@ BUDGETS["02_target_networks"] = {
         "eps_decay_steps": 400,
         "divergence_updates": 200,
         "divergence_seeds": [0],
+        "divergence_data_steps": 20_000,  # CartPole transitions the fitted-Q drift is measured on
+        "buffer_size": 10_000,
         "workers": 1,
     },
     "tutorial": {
@@ -126,6 +128,8 @@ BUDGETS["02_target_networks"] = {
         "eps_decay_steps": 5_000,
         "divergence_updates": 3_000,
         "divergence_seeds": [0],
+        "divergence_data_steps": 20_000,  # CartPole transitions the fitted-Q drift is measured on
+        "buffer_size": 10_000,
         "workers": 2,
     },
     "report": {
@@ -137,6 +141,8 @@ BUDGETS["02_target_networks"] = {
         "eps_decay_steps": 10_000,
         "divergence_updates": 10_000,
         "divergence_seeds": [0, 1, 2],
+        "divergence_data_steps": 20_000,  # CartPole transitions the fitted-Q drift is measured on
+        "buffer_size": 10_000,
         "workers": 2,
     },
     "paper": {
@@ -148,6 +154,8 @@ BUDGETS["02_target_networks"] = {
         "eps_decay_steps": 20_000,
         "divergence_updates": 20_000,
         "divergence_seeds": [0, 1, 2, 3, 4],
+        "divergence_data_steps": 20_000,  # CartPole transitions the fitted-Q drift is measured on
+        "buffer_size": 10_000,
         "workers": 2,
     },
 }

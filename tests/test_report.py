@@ -83,6 +83,9 @@ def full(project: Path) -> Path:
 
 def test_format_value():
     assert report.format_value(0.934, "pct") == "93 %"
+    # a rate that would round to a perfect (or a null) score keeps a decimal; exact ones do not
+    assert report.format_value(0.9967, "pct") == "99.7 %" and report.format_value(0.003, "pct") == "0.3 %"
+    assert report.format_value(1.0, "pct") == "100 %" and report.format_value(0.0, "pct") == "0 %"
     assert report.format_value(3564.07, "return") == "3,564.1"
     assert report.format_value(500000, "int") == "500,000"
     assert report.format_value(16712.16) == "16,712" and report.format_value(1583.2) == "1583"

@@ -14,11 +14,11 @@ the m-step return and gamma^m), Adam's epsilon 1.5e-4 (Hessel et al. 2018), and 
 linear decrease to the floor 0.1), selectable by ``eps_schedule``.
 
 Speed: bf16 autocast + channels-last convolutions where the hardware has native bf16, if asked for
-(``precision="auto"``: a GPU, or a CPU with AVX-512-BF16 / AMX; on an AVX2-only CPU bf16 is emulated and ~5x
-*slower*, so "auto" stays in fp32 there; the default is fp32, see ``D3QNConfig.precision``), a frame buffer that
-stores each frame once and
-samples with a vectorised sum tree, and ``act_batch`` -- one batched forward pass that acts for ``num_envs``
-games (the loop that steps them is ``seeklib.train_atari.train_d3qn``).
+(``precision="auto"``: a GPU, or a CPU with AVX-512-BF16 / AMX; on a CPU without native bf16 it is emulated and
+2-9x *slower* (``benchmarks/results/bench_d3qn*.txt``, lesson 05's timing), so "auto" stays in fp32 there; the
+default is fp32, see ``D3QNConfig.precision``), a frame buffer that stores each frame once and samples with a
+vectorised sum tree, and ``act_batch`` -- one batched forward pass that acts for ``num_envs`` games (the loop
+that steps them is ``seeklib.train_atari.train_d3qn``).
 """
 
 from __future__ import annotations

@@ -7,6 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from seeklib.profiles import budget
+
 ROOT = Path(__file__).resolve().parents[2]
 MISSING = "*not yet measured*"
 SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "machine", "metrics")
@@ -19,7 +21,7 @@ SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "ma
 # --------------------------------------------------------------------------------------------------
 REQUIRED_METRICS: dict[str, dict[str, str]] = {
     "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct", "eval_forests": "int",
-                              "state_steps_per_s": "num", "image_steps_per_s": "num"},
+                              "state_steps_per_cpu_s": "num", "image_steps_per_cpu_s": "num"},
     # Every results table also shows any other metric the lesson's file holds.
     "01_experience_replay": {"lag1_autocorrelation": "num", "batch_lag1_consecutive": "num",
                              "batch_lag1_replay": "num", "online_final_eval_return": "return",
@@ -121,7 +123,7 @@ LESSON_TITLES: dict[str, str] = {
     "00_source_seeking_env": "The source-seeking world",
     "01_experience_replay": "Experience replay",
     "02_target_networks": "Target networks",
-    "03_ddpg_source_seeking": "DDPG finds the lost person",
+    "03_ddpg_source_seeking": "DDPG in the seed's setting: the search that does not converge",
     "04_reward_shaping": "Reward shaping and the difficulties of DDPG",
     "04_vision_and_safety": "Cameras, what still fails, and a safety filter",
     "05_d3qn_atari": "D3QN on Atari",
@@ -134,6 +136,10 @@ LESSON_TITLES: dict[str, str] = {
 # as the mean with each seed's value) and "yes_no" (a dict of booleans). A value without a label here is still
 # in the report: the appendix lists every recorded value under its key in figures/NN_*.json.
 # --------------------------------------------------------------------------------------------------
+# the frame size lesson 03 times its image update at, read from the report profile (not typed twice)
+_IMAGE_SIZE = budget("03_ddpg_source_seeking", "report")["image_size"]
+_IMAGE_UPDATE_LABEL = f"one update with the seed's image networks (ms, on {_IMAGE_SIZE}×{_IMAGE_SIZE} frames)"
+
 READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
     "00_source_seeking_env": {
         "eval_forests": ("held-out forests per evaluation", "int"),
@@ -143,8 +149,16 @@ READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
         "baseline_mean_time_to_find_s": ("scripted searcher: mean time to find her (s)", "num"),
         "random_success_rate": ("random policy: success", "pct"),
         "random_collision_rate": ("random policy: collision", "pct"),
-        "state_steps_per_s": ("environment speed, `state` observations (steps/s, one core)", "num"),
-        "image_steps_per_s": ("environment speed, `image` observations (steps/s, one core)", "num"),
+        "state_steps_per_cpu_s": (
+            "environment speed, `state` observations (steps per CPU-second: one free core)",
+            "num",
+        ),
+        "image_steps_per_cpu_s": (
+            "environment speed, `image` observations (steps per CPU-second: one free core)",
+            "num",
+        ),
+        "state_steps_per_s": ("the same, `state`, in steps per second of wall time beside the other work", "num"),
+        "image_steps_per_s": ("the same, `image`, in steps per second of wall time beside the other work", "num"),
         "load_average": ("load average of the machine while the speed was measured", "num"),
     },
     "01_experience_replay": {
@@ -172,7 +186,7 @@ READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
         "final_policy_loss": ("final policy loss (eq. 5)", "num"),
         "final_critic_loss": ("final critic loss (eq. 4)", "num"),
         "train_steps_per_s": ("training speed, `state` observations (steps/s)", "num"),
-        "image_update_ms": ("one update with the seed's image networks (ms)", "num"),
+        "image_update_ms": (_IMAGE_UPDATE_LABEL, "num"),
         "image_env_step_ms": ("one environment step with `image` observations (ms)", "num"),
     },
     "04_reward_shaping": {
@@ -180,14 +194,14 @@ READER_LABELS: dict[str, dict[str, tuple[str, str]]] = {
         "baseline_success_rate": ("scripted searcher: held-out success", "pct"),
         "total_steps": ("short training budget (steps)", "int"),
         "best_steps": ("long training budget (steps)", "int"),
-        "best_algo": ("the better algorithm with every fix (chosen on validation forests)", "text"),
+        "best_algo": ("the algorithm chosen on validation forests (every fix)", "text"),
         "success_rate_state_per_seed": ("its held-out success, `state` observations", "per_seed_pct"),
     },
     "04_vision_and_safety": {
         "eval_forests": ("held-out forests", "int"),
         "baseline_success_rate": ("scripted searcher: held-out success", "pct"),
         "best_steps": ("training budget (steps)", "int"),
-        "image_setting": ("best image setting", "text"),
+        "image_setting": ("the image setting of the target (the seed's sensors: a camera, no range finders)", "text"),
         "success_rate_image_per_seed": ("its held-out success", "per_seed_pct"),
         "success_rate_image_listing": ("DDPG with the seed's image observation and listing nets", "pct"),
         "blind_success_rate": ("TD3 flying blind (`state` observations without range finders)", "pct"),

@@ -19,6 +19,9 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
 
 def number_text(v: float, kind: str) -> str:
     if kind == "pct":
+        # a rate that rounds to 0 % or 100 % without being it keeps a decimal: 99.7 % is not a perfect score
+        if round(100 * v) in (0, 100) and 100 * v != round(100 * v):
+            return f"{100 * v:.1f} %"
         return f"{100 * v:.0f} %"
     if kind == "int":
         return f"{round(v):,}"
