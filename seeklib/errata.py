@@ -45,7 +45,8 @@ ERRATA: tuple[Erratum, ...] = (
             "every step",
             "DDPG (lessons 03–04) follows §3.4: a soft update at every step, τ = 0.001 in the seed's setting "
             "(`SEED_CONFIG`), 0.005 in the fixed one; lesson 02 measures both readings in DQN (a hard copy "
-            "every 30 updates, soft τ = 0.001 and 0.005) and says which one learns best"),
+            "every 30 updates, soft τ = 0.001 and 0.005) over 3 seeds, and its verdict says whether any of them "
+            "learns better beyond the seeds' spread"),
     Erratum("003", "§3.5, eq. 10",
             r"$\Delta x = \theta(\mu_x - x)\Delta t + \sigma g \Delta t$, $\Delta t = 0.01$",
             "the Euler–Maruyama step of an OU process scales the noise by $\\sqrt{\\Delta t}$; with "
