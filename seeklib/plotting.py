@@ -114,8 +114,9 @@ def label_ends(ax, ends: Sequence[tuple[float, float, str]], gap_pt: float = 9.0
     units of ``ax``; returns the text artists.
 
     Labels whose points lie near each other (within 8 % of the x-axis' span) are spread upwards until they are
-    ``gap_pt`` points apart (a moved label gets a thin line to its point), and the x-axis is widened on the right
-    only, so that every label ends inside the axes. Call it after everything else is drawn: it reads the final
+    ``gap_pt`` points apart, and moved down again where that would push them out of the top of the axes (a moved
+    label gets a thin line to its point); the x-axis is widened on the right only, so that every label ends inside
+    the axes. Call it after everything else is drawn: it reads the final
     y-limits.
     """
     if not ends:
@@ -123,19 +124,25 @@ def label_ends(ax, ends: Sequence[tuple[float, float, str]], gap_pt: float = 9.0
     fig = ax.figure
     x0, x1 = ax.get_xlim()
     near = 0.08 * (x1 - x0)
-    px_per_pt = fig.dpi / 72.0
-    placed: list[tuple[float, float]] = []  # (x, display y in pixels) of the labels already set
+    gap = gap_pt * fig.dpi / 72.0  # in pixels
+    ends = sorted(ends, key=lambda e: e[1])
+    points = [ax.transData.transform((x, y))[1] for x, y, _ in ends]  # display y of each point, in pixels
+    targets = list(points)
+    for i in range(len(ends)):  # upwards: each label at least a gap above the nearby ones below it
+        for j in range(i):
+            if abs(ends[j][0] - ends[i][0]) < near:
+                targets[i] = max(targets[i], targets[j] + gap)
+    top = ax.get_window_extent().y1 - gap / 2
+    for i in reversed(range(len(ends))):  # then down from the top of the axes, where a stack would leave it
+        targets[i] = min(targets[i], top)
+        for j in range(i + 1, len(ends)):
+            if abs(ends[j][0] - ends[i][0]) < near:
+                targets[i] = min(targets[i], targets[j] - gap)
     texts = []
-    for x, y, text in sorted(ends, key=lambda e: e[1]):
-        y_px = ax.transData.transform((x, y))[1]
-        target = y_px
-        for px, py in placed:
-            if abs(px - x) < near and target < py + gap_pt * px_per_pt:
-                target = py + gap_pt * px_per_pt
-        placed.append((x, target))
-        moved = target - y_px > 0.5
+    for (x, y, text), y_px, target in zip(ends, points, targets):
+        moved = abs(target - y_px) > 0.5
         texts.append(ax.annotate(
-            text, (x, y), xytext=(4, (target - y_px) / px_per_pt), textcoords="offset points", va="center",
+            text, (x, y), xytext=(4, (target - y_px) * 72.0 / fig.dpi), textcoords="offset points", va="center",
             fontsize=fontsize, arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.5"} if moved else None,
         ))  # fmt: skip
     # widen on the right until the longest label fits: a label w pixels wide after a point at x needs
@@ -145,8 +152,8 @@ def label_ends(ax, ends: Sequence[tuple[float, float, str]], gap_pt: float = 9.0
     renderer = fig.canvas.get_renderer()
     width_px = ax.get_window_extent(renderer).width
     right = x1
-    for (x, _, _), t in zip(sorted(ends, key=lambda e: e[1]), texts):
-        k = (4 * px_per_pt + Text.get_window_extent(t, renderer).width) / width_px  # the text, not its line
+    for (x, _, _), t in zip(ends, texts):
+        k = (4 * fig.dpi / 72.0 + Text.get_window_extent(t, renderer).width) / width_px  # the text, not its line
         if k < 1:
             right = max(right, (x - k * x0) / (1 - k))
     ax.set_xlim(x0, right)

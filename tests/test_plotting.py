@@ -107,3 +107,19 @@ def test_end_labels_do_not_overlap_and_fit_inside_the_axes():
     assert [t.get_text() for t in texts] == ["seed 2: 1,344", "seed 3: 1,407", "seed 1: 3,261", "seed 0: 3,319"]
     plt.close(fig)
     assert label_ends(ax, []) == []
+
+
+def test_end_labels_near_the_top_stay_inside_the_axes():
+    """Three seeds ending together at the top of the axes: spreading them upwards would leave the axes, so the
+    stack moves down instead, still without overlaps."""
+    fig, ax = plt.subplots(figsize=(5, 3))
+    ax.plot([0, 1_000], [0, 100])
+    ax.set_ylim(0, 100)
+    texts = label_ends(ax, [(1_000, 99.0, "a"), (1_000, 99.5, "b"), (1_000, 100.0, "c")])
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [Text.get_window_extent(t, renderer) for t in texts]
+    inside = ax.get_window_extent(renderer)
+    assert all(inside.y0 <= b.y0 and b.y1 <= inside.y1 for b in boxes)
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    plt.close(fig)
