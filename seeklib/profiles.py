@@ -369,8 +369,9 @@ BUDGETS["05_d3qn_atari"] = {
 # over bias_seeds; curve runs: one run directory per (env, seed) through run_grid, under the run root
 # (seeklib.runs.lesson_runs), cached when finished and resumed from their checkpoint when stopped; "workers" of
 # them at once. The report trains the seed's (and the TD3 paper's) 1M steps with the TD3 repository's and
-# CleanRL's 25k random start steps. Measured: ~10 ms of one core per TD3 step at 256-256 (83-97 steps per
-# CPU-second on an AVX2 EPYC), so the report's six 1M-step runs take ~20 core-hours.
+# CleanRL's 25k random start steps. Measured: Hopper 71-80 and Humanoid 41-53 steps/s per core (TD3 at
+# 256-256, one thread; `python -m seeklib.status` prints each run's), so the report's six 1M-step runs take ~30
+# core-hours.
 # fmt: off
 _TD3_TINY = {"hidden": [32, 32], "batch_size": 32}
 # 06: "bf16_*": the bf16-autocast validation on Hopper (bf16_steps per seed, against the fp32 main runs at the same

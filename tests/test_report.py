@@ -25,6 +25,7 @@ VALUES = {
     "seeds": [0, 1, 2],
     "num": 1.5,
     "text": "TD3",
+    "record": {"n_step": 3, "eps_end": 0.01, "eps_decay_steps": 100_000},
     "table": [{"variant": "all fixes", "success_rate": 0.93}, {"variant": "eq. 6", "success_rate": 0.1}],
 }
 
@@ -86,6 +87,9 @@ def test_format_value():
     # a rate that would round to a perfect (or a null) score keeps a decimal; exact ones do not
     assert report.format_value(0.9967, "pct") == "99.7 %" and report.format_value(0.003, "pct") == "0.3 %"
     assert report.format_value(1.0, "pct") == "100 %" and report.format_value(0.0, "pct") == "0 %"
+    recipe = {"n_step": 3, "eps_end": 0.01, "precision": "auto", "dueling": True}
+    assert report.format_value(recipe, "record") == "n_step: 3; eps_end: 0.01; precision: auto; dueling: True"
+    assert report.format_value(recipe["eps_end"], "record") == "0.01" and report.format_value({}, "record") is None
     assert report.format_value(3564.07, "return") == "3,564.1"
     assert report.format_value(500000, "int") == "500,000"
     assert report.format_value(16712.16) == "16,712" and report.format_value(1583.2) == "1583"

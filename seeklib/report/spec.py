@@ -17,7 +17,8 @@ SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "ma
 # The one list of what the report reads. Lesson stem -> {metric name: how to print it}.
 # Formats: "pct" (a rate in [0, 1] printed as a percentage), "return" (an episode return), "int" (a count),
 # "seeds" (a list of seeds or their number), "num" (any other number), "table" (rows of dicts or a dict of
-# dicts, printed as a Markdown table where the template places it), "pct_table" (a table of rates).
+# dicts, printed as a Markdown table where the template places it), "pct_table" (a table of rates), "record" (a
+# dict of settings of any type, e.g. an agent's config; the template picks one entry by its key).
 # --------------------------------------------------------------------------------------------------
 REQUIRED_METRICS: dict[str, dict[str, str]] = {
     "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct", "eval_forests": "int",
@@ -50,7 +51,7 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                              "success_rate_trained_filtered": "pct", "baseline_success_rate": "pct",
                              "eval_forests": "int", "best_steps": "int"},
     "05_d3qn_atari": {"pong_eval_return": "return", "breakout_eval_return": "return", "frames": "int",
-                      "ablation_verdict": "text"},
+                      "ablation_verdict": "text", "recipe": "record"},
     "06_td3_mujoco": {"hopper_eval_return": "return", "humanoid_eval_return": "return", "steps": "int",
                       "seeds": "seeds", "ddpg_final_bias": "num", "td3_final_bias": "num"},
 }  # fmt: skip

@@ -38,12 +38,16 @@ def format_value(v: Any, kind: str = "num") -> str | None:
     """Print a metric value; ``None`` when it holds no number (so it counts as not measured).
 
     A list of numbers prints as ``mean ± std (n = k)`` (e.g. one value per seed), a ``{"mean", "std"}`` dict
-    as ``mean ± std``; ``kind="seeds"`` prints a list of seeds as ``3 (0, 1, 2)``.
+    as ``mean ± std``; ``kind="seeds"`` prints a list of seeds as ``3 (0, 1, 2)``; ``kind="record"`` a dict of
+    settings as ``key: value; ...`` (``metric(lesson, name, key)`` picks one of them).
     """
     if v is None:
         return None
     if kind in ("table", "pct_table"):
         return table_markdown(v, pct=kind == "pct_table")
+    if kind == "record" and isinstance(v, dict):  # settings of any type; the template picks one with a key
+        parts = {k: str(x) if isinstance(x, bool) else format_value(x, "num") for k, x in v.items()}
+        return "; ".join(f"{k}: {x}" for k, x in parts.items() if x is not None) or None
     if kind == "seeds":
         if isinstance(v, dict) and v:  # the seeds of each task
             parts = {k: format_value(x, "seeds") for k, x in v.items()}
