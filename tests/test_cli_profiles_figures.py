@@ -137,3 +137,33 @@ def test_default_algo_by_action_space():
     assert default_algo("Pendulum-v1", gym.make("Pendulum-v1")) == "td3"
     assert default_algo("PongNoFrameskip-v4", gym.make("PongNoFrameskip-v4")) == "d3qn"
     assert default_algo("seeklib/SourceSeeking-v0", None) == "ddpg"
+
+
+def test_the_readmes_command_lines_name_real_settings():
+    """Every ``python -m seeklib.run`` and ``seeklib.sweep`` line of README.md parses, and each ``--set`` names a
+    field of its agent's config with a valid value (an unknown one ends the command with status 2: the README's
+    sweep once set ``lr``, which TD3 does not have); a sweep line builds its runs."""
+    import shlex
+    from pathlib import Path
+
+    import seeklib  # noqa: F401  (registers the environments)
+    from seeklib import run, sweep
+    from seeklib.agents import agent_classes
+    from seeklib.agents.base import config_from_overrides
+    from seeklib.envs import make_env
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    commands = ("python -m seeklib.run ", "python -m seeklib.sweep ")
+    lines = [line.split("#")[0] for line in readme.splitlines() if line.startswith(commands)]
+    assert any("seeklib.sweep" in line for line in lines) and any("--set" in line for line in lines)
+    for line in lines:
+        argv = shlex.split(line)[3:]
+        if "seeklib.sweep" in line:
+            parser = sweep.build_parser()
+            assert sweep.build_specs(parser.parse_args(argv), parser), line
+            continue
+        args = run.build_parser().parse_args(argv)
+        probe = make_env(args.env_name, train=True)
+        algo = args.algo or run.default_algo(args.env_name, probe)
+        probe.close()
+        config_from_overrides(agent_classes(algo)[1], run.parse_overrides(args.set))
