@@ -283,6 +283,23 @@ class ReportContext:
             )
         return "\n".join(out)
 
+    def verdict(self, lesson: str, comparison: str) -> str:
+        """The generated sentence of one comparison a lesson recorded (``metrics["comparisons"][comparison]``, made
+        by ``experiments.source_seeking.compare``); *not yet measured* without it."""
+        stem = lesson_of(lesson)
+        found = (((self.results(stem) or {}).get("metrics") or {}).get("comparisons") or {}).get(comparison)
+        return found["verdict"] if isinstance(found, dict) and found.get("verdict") else self._missing(stem, comparison)
+
+    def ablation_summary(self) -> str:
+        """Lesson 04's verdict on its fixes as a whole, from the ablation comparisons its results file keeps (the
+        lesson prints the same sentence: ``experiments.source_seeking.ablation_summary``)."""
+        from seeklib.experiments.source_seeking import ablation_summary
+
+        stem = lesson_of("04")
+        compared = ((self.results(stem) or {}).get("metrics") or {}).get("comparisons") or {}
+        undone = {k.removeprefix("ablation_"): v for k, v in compared.items() if k.startswith("ablation_")}
+        return ablation_summary(undone) if undone else self._missing(stem, "comparisons")
+
     def target(self, lesson: str, name: str) -> str:
         """``≥ 2,500: met`` / ``not met`` / ``not yet measured`` for a metric with a target in ``TARGETS``; ``not judged
         yet`` while the task's runs are still training (``complete`` false for it, ``TARGET_TASKS``)."""
@@ -403,7 +420,8 @@ def render(
     ctx = ReportContext(source, image_base, root)
     names = {n: getattr(ctx, n) for n in ("metric", "figure", "gallery", "results_table", "key_results",
                                           "provenance_table", "comparison_table", "target", "anchor",
-                                          "errata_table", "benchmark_d3qn", "atari_seeds", "mujoco_seeds")}  # fmt: skip
+                                          "errata_table", "benchmark_d3qn", "atari_seeds", "mujoco_seeds", "verdict",
+                                          "ablation_summary")}  # fmt: skip
     text = env.get_template(template.name).render(**names, lessons=LESSON_TITLES, repo=repo_base)
     ctx.render.markdown = re.sub(r"\n{3,}", "\n\n", text).lstrip()
     return ctx.render
