@@ -26,6 +26,16 @@ VALUES = {
     "num": 1.5,
     "text": "TD3",
     "record": {"n_step": 3, "eps_end": 0.01, "eps_decay_steps": 100_000},
+    "comparisons": {  # one of each kind the template reads: verdict() and ablation_summary()
+        name: {
+            "verdict": f"{name}: A beats B.",
+            "winner": "A",
+            "stats_a": {"mean": 0.9, "per_seed": [0.9]},
+            "stats_b": {"mean": 0.1},
+            "test": {"p_value": 0.001},
+        }
+        for name in ("eq17_vs_shaped", "best_vs_searcher", "best_unfiltered_vs_searcher", "ablation_eq. 6")
+    },
     "table": [{"variant": "all fixes", "success_rate": 0.93}, {"variant": "eq. 6", "success_rate": 0.1}],
 }
 

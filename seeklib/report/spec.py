@@ -18,7 +18,8 @@ SIDECAR_KEYS = ("notebook", "profile", "git_commit", "seeds", "wall_time_s", "ma
 # Formats: "pct" (a rate in [0, 1] printed as a percentage), "return" (an episode return), "int" (a count),
 # "seeds" (a list of seeds or their number), "num" (any other number), "table" (rows of dicts or a dict of
 # dicts, printed as a Markdown table where the template places it), "pct_table" (a table of rates), "record" (a
-# dict of settings of any type, e.g. an agent's config; the template picks one entry by its key).
+# dict of settings of any type, e.g. an agent's config; the template picks one entry by its key), "comparisons"
+# (a lesson's named comparisons, each with its generated "verdict": the template's verdict() picks one).
 # --------------------------------------------------------------------------------------------------
 REQUIRED_METRICS: dict[str, dict[str, str]] = {
     "00_source_seeking_env": {"baseline_success_rate": "pct", "random_success_rate": "pct", "eval_forests": "int",
@@ -39,10 +40,12 @@ REQUIRED_METRICS: dict[str, dict[str, str]] = {
                           "success_rate_td3_long": "pct", "outcomes": "table",
                           # the tables that answer the seed's section 4.2, placed in the report's section 4
                           "visits": "table", "lr_grid": "table", "optimizers": "pct_table", "rewards": "table",
-                          "cosine_farming": "table", "ou_forms": "table", "ablation": "table"},
+                          "cosine_farming": "table", "ou_forms": "table", "ablation": "table",
+                          "comparisons": "comparisons"},
     # lesson 04's second part (cameras, failures, the safety filter): read as metric("04_vision_and_safety", ...);
     # "04" alone names the first part
     "04_vision_and_safety": {"success_rate_image": "pct", "image_steps": "int", "image_setting": "text",
+                             "comparisons": "comparisons",
                              "success_rate_image_listing": "pct", "image_listing_steps": "int",
                              "blind_success_rate": "pct", "image_outcomes": "table", "success_rate_fusion": "pct",
                              "best_overall_setting": "text", "best_overall_success_rate": "pct",

@@ -45,6 +45,8 @@ def format_value(v: Any, kind: str = "num") -> str | None:
         return None
     if kind in ("table", "pct_table"):
         return table_markdown(v, pct=kind == "pct_table")
+    if kind == "comparisons" and isinstance(v, dict):  # named comparisons, each with its generated verdict
+        return " ".join(x["verdict"] for x in v.values() if isinstance(x, dict) and x.get("verdict")) or None
     if kind == "record" and isinstance(v, dict):  # settings of any type; the template picks one with a key
         parts = {k: str(x) if isinstance(x, bool) else format_value(x, "num") for k, x in v.items()}
         return "; ".join(f"{k}: {x}" for k, x in parts.items() if x is not None) or None
