@@ -187,10 +187,13 @@ class ReportContext:
         res = self.results(stem)
         metrics = (res or {}).get("metrics") or {}
         required = REQUIRED_METRICS[stem]
-        rows = [f"| {name} | {self.metric(stem, name)} |" for name, kind in required.items() if "table" not in kind]
+        # comparisons are read one at a time by the template (verdict()); here they stay a table of their own
+        shown = {name for name, kind in required.items() if kind != "comparisons"}
+        rows = [f"| {name} | {self.metric(stem, name)} |" for name, kind in required.items()
+                if "table" not in kind and kind != "comparisons"]  # fmt: skip
         nested = []
         for name, v in metrics.items():
-            if name in required or is_local_path(v):
+            if name in shown or is_local_path(v):
                 continue
             if is_table(v):
                 nested += sub_tables(name, v)
