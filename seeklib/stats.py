@@ -130,3 +130,12 @@ def format_interval(mean: float, low: float, high: float, digits: int = 1) -> st
     if not np.isfinite(mean):
         return "n/a"
     return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def percent_text(rate: float) -> str:
+    """A rate in [0, 1] as a whole percentage, ``"93 %"``; one that would round to 0 % or 100 % without being it
+    keeps a decimal (``"99.7 %"``: one failure in 300 episodes is not a perfect score)."""
+    pct = 100 * rate
+    if round(pct) in (0, 100) and pct != round(pct):
+        return f"{pct:.1f} %"
+    return f"{pct:.0f} %"

@@ -55,3 +55,10 @@ def test_rank_test_against_hand_counted_orderings():
     assert rank_test([1, 2, 4], [3, 5, 6]) == {"u": 1.0, "pairs": 9, "p_value": pytest.approx(0.2)}
     with pytest.raises(ValueError, match="at least one seed on each side"):
         rank_test([], [1.0])
+
+
+def test_percent_text_never_rounds_a_failure_away():
+    from seeklib.stats import percent_text
+
+    assert percent_text(0.934) == "93 %" and percent_text(1.0) == "100 %" and percent_text(0.0) == "0 %"
+    assert percent_text(299 / 300) == "99.7 %" and percent_text(1 / 300) == "0.3 %" and percent_text(0.995) == "99.5 %"

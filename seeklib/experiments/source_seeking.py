@@ -657,10 +657,12 @@ def rate_stats(results: list[dict], metric: str = "success_rate") -> dict[str, A
 
 def fmt_rate(st: dict) -> str:
     """``"70 % [60 %, 80 %] (3 seeds: 70 %, 60 %, 80 %; 100 forests)"``."""
-    each = ", ".join(f"{100 * v:.0f} %" for v in st["per_seed"])
+    from seeklib.stats import percent_text as pct
+
+    each = ", ".join(pct(v) for v in st["per_seed"])
     seeds = f"{st['seeds']} seed{'s' if st['seeds'] != 1 else ''}"
     forests = f"{st['forests']} forest{'s' if st['forests'] != 1 else ''}"
-    return f"{100 * st['mean']:.0f} % [{100 * st['low']:.0f} %, {100 * st['high']:.0f} %] ({seeds}: {each}; {forests})"
+    return f"{pct(st['mean'])} [{pct(st['low'])}, {pct(st['high'])}] ({seeds}: {each}; {forests})"
 
 
 def compare(label_a: str, a: list[dict], label_b: str, b: list[dict], alpha: float = 0.05) -> dict[str, Any]:

@@ -6,6 +6,8 @@ import math
 import re
 from typing import Any
 
+from seeklib.stats import percent_text
+
 
 def is_number(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
@@ -19,10 +21,7 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
 
 def number_text(v: float, kind: str) -> str:
     if kind == "pct":
-        # a rate that rounds to 0 % or 100 % without being it keeps a decimal: 99.7 % is not a perfect score
-        if round(100 * v) in (0, 100) and 100 * v != round(100 * v):
-            return f"{100 * v:.1f} %"
-        return f"{100 * v:.0f} %"
+        return percent_text(v)  # 99.7 % stays 99.7 %: not a perfect score
     if kind == "int":
         return f"{round(v):,}"
     if kind == "return":
