@@ -425,7 +425,9 @@ def test_a_target_is_judged_only_once_its_runs_reach_their_budget(project):
     assert "≥ 5,000: not judged yet (its runs are still training)" in text
     assert "247.8 (2 of 3 seeds; still training) on Humanoid after" in " ".join(text.split())  # the abstract too
     assert "≥ 5,000: **not met**" not in text
+    assert "> **Partial results:** Humanoid-v5 still training" in text  # the lesson's section says so too
     side["metrics"]["complete"] = {"Hopper-v5": True, "Humanoid-v5": True}
     (fig / "06_td3_mujoco.json").write_text(json.dumps(side))
     report.write_readme(project)
-    assert "≥ 5,000: **not met**" in (project / "report" / "README.md").read_text()
+    text = (project / "report" / "README.md").read_text()
+    assert "≥ 5,000: **not met**" in text and "Partial results" not in text

@@ -150,6 +150,16 @@ class ReportContext:
         if res is None:
             return f"> *`figures/{stem}.json`: not yet measured.*"
         metrics = res.get("metrics") or {}
+        done = metrics.get("complete")  # one flag, or one per task
+        training = (
+            [k for k, v in done.items() if v is False]
+            if isinstance(done, dict)
+            else []
+            if done is not False
+            else [stem]
+        )
+        banner = (f"> **Partial results:** {', '.join(training)} still training; the numbers below are those of the "
+                  "runs so far (the lesson compares seeds at the step all of them have reached).")  # fmt: skip
         rows = []
         for name, (label, kind) in READER_LABELS.get(stem, {}).items():
             if name in REQUIRED_METRICS[stem] and "table" not in REQUIRED_METRICS[stem][name]:
@@ -174,6 +184,8 @@ class ReportContext:
                 out.append(f"{spec['caption']}:\n\n" + head + "\n".join(lines))
         if not out:
             return "> *No results to show yet.*"
+        if training:
+            out.insert(0, banner)
         out.append(f"*From `figures/{stem}.json` ({provenance_text(res)}); every value it holds is in the appendix.*")
         return "\n\n".join(out)
 
