@@ -106,6 +106,7 @@ def test_format_value():
     assert report.format_value(177978267.5) == "1.78e+08"
     assert report.format_value([1.0, 3.0], "return") == "2.0 ± 1.4 (n = 2)"
     assert report.format_value({"mean": 0.5, "std": 0.1}, "pct") == "50 % ± 10 %"
+    assert report.format_value({"mean": 0.84, "low": 0.78, "high": 0.88}, "pct") == "84 % [78 %, 88 %]"  # an interval
     assert report.format_value([0, 1, 2], "seeds") == "3 seeds (0, 1, 2)"
     assert report.format_value([0], "seeds") == "1 seed (0)" and report.format_value(5, "seeds") == "5 seeds"
     per_task = report.format_value({"Hopper-v5": [0, 1, 2], "Humanoid-v5": [0]}, "seeds")

@@ -63,6 +63,8 @@ def format_value(v: Any, kind: str = "num") -> str | None:
             return number_text(v[0], kind)
         mean, std = _mean_std(v)
         return f"{number_text(mean, kind)} ± {number_text(std, kind)} (n = {len(v)})"
+    if isinstance(v, dict) and is_number(v.get("mean")) and is_number(v.get("low")) and is_number(v.get("high")):
+        return f"{number_text(v['mean'], kind)} [{number_text(v['low'], kind)}, {number_text(v['high'], kind)}]"
     if isinstance(v, dict) and is_number(v.get("mean")):
         s = number_text(v["mean"], kind)
         if is_number(v.get("std")):
