@@ -108,6 +108,7 @@ def test_format_value():
     assert report.format_value({"mean": 0.5, "std": 0.1}, "pct") == "50 % ± 10 %"
     assert report.format_value({"mean": 0.84, "low": 0.78, "high": 0.88}, "pct") == "84 % [78 %, 88 %]"  # an interval
     assert report.format_value([0, 1, 2], "seeds") == "3 seeds (0, 1, 2)"
+    assert report.format_value(list(range(10_000, 10_100)), "seeds") == "100 seeds (10000–10099)"
     assert report.format_value([0], "seeds") == "1 seed (0)" and report.format_value(5, "seeds") == "5 seeds"
     per_task = report.format_value({"Hopper-v5": [0, 1, 2], "Humanoid-v5": [0]}, "seeds")
     assert per_task == "Hopper-v5: 3 seeds (0, 1, 2); Humanoid-v5: 1 seed (0)"

@@ -54,7 +54,9 @@ def format_value(v: Any, kind: str = "num") -> str | None:
             parts = {k: format_value(x, "seeds") for k, x in v.items()}
             return "; ".join(f"{k}: {x}" for k, x in parts.items() if x) or None
         if isinstance(v, list) and v:
-            return f"{len(v)} seed{'s' if len(v) > 1 else ''} ({', '.join(str(s) for s in v)})"
+            run = len(v) > 5 and all(isinstance(s, int) for s in v) and v == list(range(v[0], v[0] + len(v)))
+            listed = f"{v[0]}–{v[-1]}" if run else ", ".join(str(s) for s in v)  # 100 forests: a range, not a list
+            return f"{len(v)} seed{'s' if len(v) > 1 else ''} ({listed})"
         return f"{v} seed{'s' if v != 1 else ''}" if is_number(v) else None
     if is_number(v):
         return number_text(v, kind)
