@@ -124,11 +124,13 @@ def test_format_value():
 def test_tables():
     rows = [{"variant": "a", "success_rate": 0.5, "ok": True}, {"variant": "b|c", "q": -2.0}]
     assert report.table_markdown(rows).splitlines() == [
-        "| variant | success_rate | ok | q |", "| --- | --- | --- | --- |",
+        "| variant | success | ok | q |", "| --- | --- | --- | --- |",
         "| a | 50 % | yes | — |", "| b\\|c | — | — | -2 |",
     ]  # fmt: skip
     nested = {"eq17": {"steps": 40, "mean_speed": 1.25}, "shaped": {"steps": 30}}
     assert report.table_markdown(nested).splitlines()[2] == "| eq17 | 40 | 1.25 |"
+    # a column's reader label replaces its key, its pipes escaped so the table keeps its columns
+    assert report.table_markdown([{"q_abs_max": 3.0}]).splitlines()[0] == "| largest \\|Q\\| |"
     assert report.table_markdown({"sgd": 0.1, "adam": 0.9}).splitlines()[-1] == "| adam | 0.9 |"
     assert report.table_markdown([1, 2]) is None and report.format_value([], "table") is None
 
@@ -140,7 +142,7 @@ def test_complete_results_fill_every_number_and_pass_full_check(project):
     assert "![curve](../figures/06_curve.png)" in text
     assert "![Animation: episode](../figures/06_episode.gif)" in text
     assert "| extra_metric | 0.25 |" in text  # metrics beyond the required ones are shown too
-    assert "**extra_table**\n\n|  | success_rate |\n| --- | --- |\n| sgd | 50 % |" in text
+    assert "**extra_table**\n\n|  | success |\n| --- | --- |\n| sgd | 50 % |" in text
     assert "| all fixes | 93 % |" in text  # a required table, placed by the template
     assert "≥ 90 %: met" in text and "3,564" in text
     problems, _ = report.check(project)

@@ -316,6 +316,23 @@ READER_TABLES: dict[str, list[dict[str, Any]]] = {
     }],
 }  # fmt: skip
 
+# Column keys of the results tables as a reader reads them (the key stays the key in the results file).
+COLUMN_LABELS: dict[str, str] = {
+    "from_step": "from step", "to_step": "to step",
+    "mean_progress": "mean position along start → person (1 = at her)",
+    "near_start": "share of positions within 0.1 d₀ of the start",
+    "success_rate": "success", "success_low": "success: 95 % low", "success_high": "success: 95 % high",
+    "success_per_seed": "success per seed", "validation_success": "validation success",
+    "q_mean": "mean Q", "q_abs_max": "largest |Q|", "replayed_reward_mean": "mean replayed reward",
+    "reward_mean_over_1_minus_gamma": "mean reward / (1 − γ)",
+    "cos_term_sum": "sum of eq. 17's cosine term", "distance_term_sum": "sum of its distance term",
+    "progress_m": "closer to her at the end (m)", "mean_speed": "mean horizontal speed (m/s)",
+    "stationary_std": "stationary sd", "std_over_300_steps": "sd over 300 steps", "p_value": "p (paired sign test)",
+    "collision_rate": "collision", "out_of_area_rate": "left the area", "timeout_rate": "out of time",
+    "intervention_rate": "steps the filter steered", "any_change_rate": "steps the filter changed the command",
+    "choice_success": "success on the choice forests",
+}  # fmt: skip
+
 # Families of values that differ by one number in their key: {"prefix", "caption", "row", "column", "format"}.
 READER_FAMILIES: dict[str, list[dict[str, str]]] = {
     "00_source_seeking_env": [{

@@ -6,6 +6,7 @@ import math
 import re
 from typing import Any
 
+from seeklib.report.spec import COLUMN_LABELS
 from seeklib.stats import percent_text
 
 
@@ -251,7 +252,7 @@ def table_markdown(v: Any, pct: bool = False) -> str | None:
     cols: list[str] = []
     for _, r in rows:
         cols += [c for c in r if c not in cols]
-    head = ([first] if first is not None else []) + cols
+    head = ([first] if first is not None else []) + [COLUMN_LABELS.get(c, c).replace("|", "\\|") for c in cols]  # words
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for key, r in rows:
         cells = ([str(key)] if first is not None else []) + [cell_text(c, r.get(c), pct) for c in cols]
