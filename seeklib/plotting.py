@@ -113,48 +113,49 @@ def label_ends(ax, ends: Sequence[tuple[float, float, str]], gap_pt: float = 9.0
     """Write each ``(x, y, text)`` of ``ends`` (e.g. every seed's last evaluation) just right of its point, in data
     units of ``ax``; returns the text artists.
 
-    Labels whose points lie near each other (within 8 % of the x-axis' span) are spread upwards until they are
-    ``gap_pt`` points apart, and moved down again where that would push them out of the top of the axes (a moved
-    label gets a thin line to its point); the x-axis is widened on the right only, so that every label ends inside
-    the axes. Call it after everything else is drawn: it reads the final
-    y-limits.
+    The x-axis is widened on the right only, so that every label ends inside the axes. Labels that would touch
+    (their points closer along x than the wider label) are spread upwards until they are ``gap_pt`` points apart,
+    and moved down again where that would push them out of the top of the axes, never below its bottom (a moved
+    label gets a thin line to its point). Call it after everything else is drawn: it reads the final limits.
     """
+    from matplotlib.text import Text
+
     if not ends:
         return []
     fig = ax.figure
-    x0, x1 = ax.get_xlim()
-    near = 0.08 * (x1 - x0)
-    gap = gap_pt * fig.dpi / 72.0  # in pixels
+    renderer = fig.canvas.get_renderer()
+    pt = fig.dpi / 72.0  # pixels per point
     ends = sorted(ends, key=lambda e: e[1])
-    points = [ax.transData.transform((x, y))[1] for x, y, _ in ends]  # display y of each point, in pixels
-    targets = list(points)
-    for i in range(len(ends)):  # upwards: each label at least a gap above the nearby ones below it
-        for j in range(i):
-            if abs(ends[j][0] - ends[i][0]) < near:
-                targets[i] = max(targets[i], targets[j] + gap)
-    top = ax.get_window_extent().y1 - gap / 2
-    for i in reversed(range(len(ends))):  # then down from the top of the axes, where a stack would leave it
-        targets[i] = min(targets[i], top)
-        for j in range(i + 1, len(ends)):
-            if abs(ends[j][0] - ends[i][0]) < near:
-                targets[i] = min(targets[i], targets[j] - gap)
-    texts = []
-    for (x, y, text), y_px, target in zip(ends, points, targets):
-        moved = abs(target - y_px) > 0.5
-        texts.append(ax.annotate(
-            text, (x, y), xytext=(4, (target - y_px) * 72.0 / fig.dpi), textcoords="offset points", va="center",
-            fontsize=fontsize, arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.5"} if moved else None,
-        ))  # fmt: skip
+    texts = [ax.annotate(text, (x, y), xytext=(4, 0), textcoords="offset points", va="center", fontsize=fontsize,
+                         arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.5"}) for x, y, text in ends]  # fmt: skip
+    widths = [Text.get_window_extent(t, renderer).width for t in texts]  # the text, not its line
     # widen on the right until the longest label fits: a label w pixels wide after a point at x needs
     # x + k (right - x0) <= right with k = (4 pt + w) / axes width, i.e. right >= (x - k x0) / (1 - k)
-    from matplotlib.text import Text
-
-    renderer = fig.canvas.get_renderer()
-    width_px = ax.get_window_extent(renderer).width
+    x0, x1 = ax.get_xlim()
     right = x1
-    for (x, _, _), t in zip(ends, texts):
-        k = (4 * fig.dpi / 72.0 + Text.get_window_extent(t, renderer).width) / width_px  # the text, not its line
+    for (x, _, _), w in zip(ends, widths):
+        k = (4 * pt + w) / ax.get_window_extent(renderer).width
         if k < 1:
             right = max(right, (x - k * x0) / (1 - k))
     ax.set_xlim(x0, right)
+    points = [ax.transData.transform((x, y)) for x, y, _ in ends]  # display pixels, after the widening
+    box, gap = ax.get_window_extent(renderer), gap_pt * pt
+
+    def near(i: int, j: int) -> bool:
+        return abs(points[i][0] - points[j][0]) < max(widths[i], widths[j]) + 4 * pt
+
+    targets = [max(p[1], box.y0 + gap / 2) for p in points]
+    for i in range(len(ends)):  # upwards: each label at least a gap above the touching ones below it
+        for j in range(i):
+            if near(i, j):
+                targets[i] = max(targets[i], targets[j] + gap)
+    for i in reversed(range(len(ends))):  # then down from the top of the axes, where a stack would leave it
+        targets[i] = min(targets[i], box.y1 - gap / 2)
+        for j in range(i + 1, len(ends)):
+            if near(i, j):
+                targets[i] = min(targets[i], targets[j] - gap)
+        targets[i] = max(targets[i], box.y0 + gap / 2)
+    for t, p, target in zip(texts, points, targets):
+        t.xyann = (4, (target - p[1]) / pt)
+        t.arrow_patch.set_visible(abs(target - p[1]) > 0.5)
     return texts

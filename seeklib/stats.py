@@ -134,8 +134,13 @@ def format_interval(mean: float, low: float, high: float, digits: int = 1) -> st
 
 def percent_text(rate: float) -> str:
     """A rate in [0, 1] as a whole percentage, ``"93 %"``; one that would round to 0 % or 100 % without being it
-    keeps a decimal (``"99.7 %"``: one failure in 300 episodes is not a perfect score)."""
+    keeps as many decimals as it takes, up to 3 (``"99.7 %"``: one failure in 300 episodes is not a perfect score;
+    beyond that ``"> 99.999 %"``)."""
     pct = 100 * rate
-    if round(pct) in (0, 100) and pct != round(pct):
-        return f"{pct:.1f} %"
-    return f"{pct:.0f} %"
+    if abs(pct - round(pct)) < 1e-9 or round(pct) not in (0, 100):
+        return f"{pct:.0f} %"
+    for digits in (1, 2, 3):
+        text = f"{pct:.{digits}f}"
+        if float(text) not in (0.0, 100.0):
+            return f"{text} %"
+    return "> 99.999 %" if pct > 50 else "< 0.001 %"

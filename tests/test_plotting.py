@@ -123,3 +123,20 @@ def test_end_labels_near_the_top_stay_inside_the_axes():
     assert all(inside.y0 <= b.y0 and b.y1 <= inside.y1 for b in boxes)
     assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
     plt.close(fig)
+
+
+def test_end_labels_of_points_a_label_apart_along_x_and_at_the_bottom_do_not_overlap():
+    """Seeds ending at 900k and 1M at the same height (closer along x than a label is wide) are spread; a label
+    at the very bottom stays inside the axes."""
+    fig, ax = plt.subplots(figsize=(5, 3))
+    ax.plot([0, 1_000_000], [0, 5_000])
+    ax.set_ylim(0, 5_000)
+    texts = label_ends(ax, [(900_000, 4_800.0, "seed 0: 4,800"), (1_000_000, 4_790.0, "seed 1: 4,790"),
+                            (1_000_000, 0.0, "seed 2: 0")])  # fmt: skip
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [Text.get_window_extent(t, renderer) for t in texts]
+    inside = ax.get_window_extent(renderer)
+    assert all(inside.y0 <= b.y0 and b.y1 <= inside.y1 and b.x1 <= inside.x1 + 0.5 for b in boxes)
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    plt.close(fig)

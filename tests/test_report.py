@@ -32,7 +32,7 @@ VALUES = {
             "winner": "A",
             "stats_a": {"mean": 0.9, "per_seed": [0.9]},
             "stats_b": {"mean": 0.1},
-            "test": {"p_value": 0.001},
+            "test": {"p_value": 0.001, "a_better": 10, "b_better": 1},
         }
         for name in ("eq17_vs_shaped", "best_vs_searcher", "best_unfiltered_vs_searcher", "ablation_eq. 6")
     },
@@ -429,7 +429,9 @@ def test_a_target_is_judged_only_once_its_runs_reach_their_budget(project):
     assert "≥ 5,000: not judged yet (its runs are still training)" in text
     assert "247.8 (2 of 3 seeds; still training) on Humanoid after" in " ".join(text.split())  # the abstract too
     assert "≥ 5,000: **not met**" not in text
-    assert "> **Partial results:** Humanoid-v5 still training" in text  # the lesson's section says so too
+    assert (
+        "> **Partial results:** the runs of Humanoid-v5 have not reached their budget yet" in text
+    )  # the lesson's section says so too
     side["metrics"]["complete"] = {"Hopper-v5": True, "Humanoid-v5": True}
     (fig / "06_td3_mujoco.json").write_text(json.dumps(side))
     report.write_readme(project)

@@ -62,3 +62,5 @@ def test_percent_text_never_rounds_a_failure_away():
 
     assert percent_text(0.934) == "93 %" and percent_text(1.0) == "100 %" and percent_text(0.0) == "0 %"
     assert percent_text(299 / 300) == "99.7 %" and percent_text(1 / 300) == "0.3 %" and percent_text(0.995) == "99.5 %"
+    assert percent_text(0.9996) == "99.96 %" and percent_text(0.0004) == "0.04 %" and percent_text(3 / 3) == "100 %"
+    assert percent_text(1 - 1e-7) == "> 99.999 %" and percent_text(1e-7) == "< 0.001 %"

@@ -40,3 +40,8 @@ def test_ablation_summary_separates_claims_from_directions():
     nothing = ablation_summary({"same": undone["same"]})
     assert nothing.startswith("Verdict on the fixes: no undone fix is shown to matter") and "favours" not in nothing
     assert ablation_summary({}) == "No ablation rows."
+    # a direction towards the full set only: no word about fixes this budget does not support
+    towards_full = compare("full", full, "helps a little", runs([0] * 40, [0] * 40, [0] * 40))
+    assert towards_full["winner"] is None and towards_full["test"]["a_better"] == 40
+    text = ablation_summary({"helps a little": towards_full})
+    assert "'helps a little' favours the full set" in text and "100 %, 0 %, 0 %" in text and "undoing it" not in text

@@ -132,11 +132,15 @@ def recent_evaluations(curve: pd.DataFrame, last: int = 20) -> dict[str, float]:
 
 
 def trend(recent: dict[str, float]) -> str:
-    """Which way a ``recent_evaluations`` window moves: "rising" or "falling" where its slope lies more than two
-    standard errors from 0 (about a two-sided 5 % test of "flat", assuming independent evaluation noise), else
-    "flat" (no slope measurable beyond the noise, which includes too few rows for a slope)."""
-    slope, se = recent.get("slope_per_100k"), recent.get("slope_se")
-    if slope is None or abs(slope) <= 2 * se:
+    """Which way a ``recent_evaluations`` window moves: "rising" or "falling" where its slope lies beyond the
+    two-sided 95 % quantile of Student's t with ``n - 2`` degrees of freedom times its standard error, else "flat"
+    (no slope measurable beyond the noise, which includes too few rows for a slope). Successive evaluations of one
+    run are correlated, so the standard error is if anything too small: read "rising" / "falling" as a description
+    of the window, not as a calibrated test."""
+    from scipy.stats import t
+
+    slope, se, n = recent.get("slope_per_100k"), recent.get("slope_se"), recent.get("n", 0)
+    if slope is None or n < 3 or abs(slope) <= t.ppf(0.975, n - 2) * se:
         return "flat"
     return "rising" if slope > 0 else "falling"
 

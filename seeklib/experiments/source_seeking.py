@@ -700,28 +700,35 @@ def ablation_summary(undone: dict[str, dict[str, Any]], alpha: float = 0.05) -> 
 
     ``undone``: row label -> ``compare`` result with the full set as A (as lesson 04 makes them, and as its results
     file keeps them). A claim only where ``compare`` has a winner (intervals apart and ``p < alpha``); where only
-    the paired test is below ``alpha``, the direction it points in, named as such, beside the full set's seeds.
+    the paired test is below ``alpha``, the direction it points in (the side better on more forests), named as a
+    direction, beside the seeds of the full set.
     """
+    from seeklib.stats import percent_text
+
     if not undone:
         return "No ablation rows."
     claimed = {k: c["winner"] for k, c in undone.items() if c["winner"]}
-    leaning = {k: "the full set" if c["stats_a"]["mean"] > c["stats_b"]["mean"] else "undoing it"
-               for k, c in undone.items() if not c["winner"] and c["test"]["p_value"] < alpha}  # fmt: skip
-    full = next(iter(undone.values()))["stats_a"]
+    leaning = {}
+    for k, c in undone.items():
+        a, b = c["test"]["a_better"], c["test"]["b_better"]
+        if not c["winner"] and c["test"]["p_value"] < alpha and a != b:
+            leaning[k] = "the full set" if a > b else "undoing it"
     text = "Verdict on the fixes: " + (
         "; ".join(f"undoing '{k}': {w} wins" for k, w in claimed.items()) + ". "
         if claimed
         else f"no undone fix is shown to matter by the lesson's rule (intervals apart and p < {alpha:g}). "
     )
     if leaning:
-        seeds = ", ".join(f"{100 * v:.0f} %" for v in full["per_seed"])
+        seeds = ", ".join(percent_text(v) for v in next(iter(undone.values()))["stats_a"]["per_seed"])
         text += (
-            f"The full set's seeds reach {seeds} at this budget, and that spread hides what the paired test on the "
-            "same forests alone suggests: "
-            + "; ".join(f"'{k}' favours {w}" for k, w in leaning.items())
-            + ". A fix that 'favours undoing it' is one this budget does not support; the long runs keep the full "
-            "set and do not test the alternative."
+            f"The full set's seeds reach {seeds} at this budget, and the seeds' spread hides what the paired test "
+            "on the same forests alone suggests: " + "; ".join(f"'{k}' favours {w}" for k, w in leaning.items()) + "."
         )
+        if "undoing it" in leaning.values():
+            text += (
+                " A fix that 'favours undoing it' is one this budget does not support; the long runs keep the full "
+                "set and do not test the alternative."
+            )
     return text.strip()
 
 

@@ -151,15 +151,11 @@ class ReportContext:
             return f"> *`figures/{stem}.json`: not yet measured.*"
         metrics = res.get("metrics") or {}
         done = metrics.get("complete")  # one flag, or one per task
-        training = (
-            [k for k, v in done.items() if v is False]
-            if isinstance(done, dict)
-            else []
-            if done is not False
-            else [stem]
-        )
-        banner = (f"> **Partial results:** {', '.join(training)} still training; the numbers below are those of the "
-                  "runs so far (the lesson compares seeds at the step all of them have reached).")  # fmt: skip
+        training = [k for k, v in done.items() if v is False] if isinstance(done, dict) else []
+        if done is False:
+            training = ["this lesson"]
+        banner = (f"> **Partial results:** the runs of {', '.join(training)} have not reached their budget yet; the "
+                  "numbers below are those of the runs so far.")  # fmt: skip
         rows = []
         for name, (label, kind) in READER_LABELS.get(stem, {}).items():
             if name in REQUIRED_METRICS[stem] and "table" not in REQUIRED_METRICS[stem][name]:
