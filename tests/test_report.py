@@ -417,6 +417,37 @@ def test_a_reader_table_takes_settings_from_dicts_and_seeds_from_records():
     assert values.setting_table({}, spec) is None
 
 
+def test_a_target_says_which_seeds_fall_on_the_other_side_of_its_bound(project):
+    """The mean meets a bound that a seed misses (Humanoid: 5,015 with seed 1 at 4,919), or misses one that a seed
+    reaches (Pong: 6.7 with seed 1 at 20.1): the target names those seeds, read from where each lesson keeps its
+    per-seed values; seeds all on one side say so in a word."""
+    fig = full(project)
+    edits = {
+        "06_td3_mujoco": {"hopper_eval_return": 2641.3, "humanoid_eval_return": 5015.2,
+                          "final_eval_per_seed": {"Hopper-v5 seed 0": {"return": 3319.3},
+                                                  "Hopper-v5 seed 1": {"return": 3260.6},
+                                                  "Hopper-v5 seed 2": {"return": 1344.0},
+                                                  "Humanoid-v5 seed 0": {"return": 5107.1},
+                                                  "Humanoid-v5 seed 1": {"return": 4919.2},
+                                                  "Humanoid-v5 seed 2": {"return": 5019.3}}},
+        "05_d3qn_atari": {"pong_eval_return": 6.7, "games": {"PongNoFrameskip-v4": {
+            "eval_return_per_seed": {"0": -0.3, "1": 20.1, "2": 0.4}}}},
+        "04_reward_shaping": {"success_rate_state": 0.95, "success_rate_state_per_seed": [0.93, 0.97, 0.95]},
+    }  # fmt: skip
+    for stem, metrics in edits.items():
+        side = json.loads((fig / f"{stem}.json").read_text())
+        side["metrics"].update(metrics)
+        (fig / f"{stem}.json").write_text(json.dumps(side))
+    report.write_readme(project)
+    text = " ".join((project / "report" / "README.md").read_text().split())
+    assert "≥ 5,000: met by the mean; below it: seed 1 (4,919.2) |" in text
+    assert "≥ 3,400: **not met** by any of the 3 seeds |" in text
+    assert "≥ 18: **not met** by the mean; reaching it: seed 1 (20.1) |" in text
+    assert "≥ 90 %: met by all 3 seeds |" in text
+    # a lesson that keeps no per-seed values for a target is judged by its mean alone
+    assert "≥ 50: met |" in text
+
+
 def test_a_target_is_judged_only_once_its_runs_reach_their_budget(project):
     """A headline measured while its runs still train (``complete`` false for that task) is shown, but its target
     reads *not judged yet*, in the comparison table and the conclusions; the other task of the lesson is judged."""

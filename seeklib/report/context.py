@@ -342,7 +342,36 @@ class ReportContext:
         done = ((self.results(stem) or {}).get("metrics") or {}).get("complete")  # one flag, or one per task
         if (done.get(TARGET_TASKS.get((stem, name))) if isinstance(done, dict) else done) is False:
             return f"{label}: not judged yet (its runs are still training)"
-        return f"{label}: {'met' if v >= bound else '**not met**'}"
+        verdict = "met" if v >= bound else "**not met**"
+        seeds = self.seed_values(stem, name)
+        if len(seeds) < 2:
+            return f"{label}: {verdict}"
+        # the mean and the seeds can disagree: a bound met by the mean with a seed below it is inside the seeds'
+        # spread, and one a seed reaches while the mean misses it is not out of reach; say which seeds
+        other = {s: x for s, x in seeds.items() if (x >= bound) != (v >= bound)}
+        if not other:
+            return f"{label}: {verdict} by {'all' if v >= bound else 'any of the'} {len(seeds)} seeds"
+        named = " and ".join(f"seed {s} ({number_text(x, kind)})" for s, x in other.items())
+        return f"{label}: {verdict} by the mean; {'below it' if v >= bound else 'reaching it'}: {named}"
+
+    def seed_values(self, lesson: str, name: str) -> dict[str, float]:
+        """Each training seed's value of a target metric, ``{seed: value}``, from where its lesson keeps them:
+        ``<name>_per_seed`` in seed order (lesson 04), a game's ``eval_return_per_seed`` (05), or the task's
+        entries of ``final_eval_per_seed`` (06); empty where the results file keeps none."""
+        stem = lesson_of(lesson)
+        res = self.results(stem) or {}
+        metrics, task = res.get("metrics") or {}, TARGET_TASKS.get((stem, name))
+        if isinstance(metrics.get(f"{name}_per_seed"), list):
+            values = metrics[f"{name}_per_seed"]
+            seeds = res.get("seeds") if len(res.get("seeds") or []) == len(values) else range(len(values))
+            out = dict(zip(map(str, seeds), values))
+        elif task in (metrics.get("games") or {}):
+            out = dict(metrics["games"][task].get("eval_return_per_seed") or {})
+        else:
+            prefix = f"{task} seed "
+            out = {k.removeprefix(prefix): (e or {}).get("return") for k, e in
+                   (metrics.get("final_eval_per_seed") or {}).items() if task and k.startswith(prefix)}  # fmt: skip
+        return {s: float(x) for s, x in out.items() if is_number(x)}
 
     def benchmark_d3qn(self) -> str:
         """The D3QN loop's speed, in words, from ``benchmarks/results/bench_d3qn.json`` (``bench_d3qn.py --json``):
