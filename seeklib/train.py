@@ -376,7 +376,7 @@ def train(
         run_provenance = {**provenance(), "precision": acting, "resumes": resumes}
         if step < total_steps or not (run_dir / "provenance.json").exists():
             # a call that only loads a finished run trains nothing: it keeps the record of the commit that did
-            timed = {**run_provenance, "step": step, "wall_time_s": round(wall_before, 1)}
+            timed = {**run_provenance, "step": step, "wall_time_s": round(wall_before, 3)}
             write_text_atomic(run_dir / "provenance.json", json.dumps(timed, indent=2))
 
     venv = vector_env() if vector_env is not None else sync_vector_env(lambda train: _make(make_env, train), num_envs)
@@ -405,7 +405,7 @@ def train(
         replay["chain"] = save_run_checkpoint(run_dir, agent.checkpoint(), state, replay_state, base)
         replay["added"], replay["rows"] = getattr(buffer, "added", None), rows
         # the run's own training time beside its commit and machine, for the sidecars of the lessons that read it
-        timed = {**run_provenance, "step": run.step, "wall_time_s": round(state["wall_time_s"], 1)}
+        timed = {**run_provenance, "step": run.step, "wall_time_s": round(state["wall_time_s"], 3)}
         write_text_atomic(run_dir / "provenance.json", json.dumps(timed, indent=2))
         (run_dir / "buffer.pt").unlink(missing_ok=True)  # the old layout's buffer, superseded from here on
 

@@ -154,12 +154,12 @@ def test_train_run_keeps_its_own_training_time(tmp_path):
     run_dir = tmp_path / "run"
     first = ss.train_run(cfg, run_dir=run_dir, total_steps=100, resume=True, progress=False)
     assert first["train_wall_s"] > 0
-    assert json.loads((run_dir / "train_time.json").read_text())["steps"] == 100
+    assert json.loads((run_dir / "provenance.json").read_text())["step"] == 100
     cached = ss.train_run(cfg, run_dir=run_dir, total_steps=100, resume=True, progress=False)
     assert cached["train_wall_s"] == first["train_wall_s"]  # nothing trained: the record is unchanged
     longer = ss.train_run(cfg, run_dir=run_dir, total_steps=150, resume=True, progress=False)
     assert longer["train_wall_s"] > first["train_wall_s"]
-    assert json.loads((run_dir / "train_time.json").read_text())["steps"] == 150
+    assert json.loads((run_dir / "provenance.json").read_text())["step"] == 150
 
 
 @pytest.mark.timeout(600)  # 100 held-out forests with the camera: 93 s beside two trainings

@@ -95,7 +95,7 @@ def test_lesson_04_runs_through_the_executor_match_the_serial_path(tmp_path):
     pooled_calls = [{**c, "root": tmp_path / "pool"} for c in calls]
     pooled = ss.run_variants(pooled_calls, executor=LocalExecutor(workers=2))
     assert all(ss.variant_finished(c) for c in pooled_calls)
-    timing = [(Path(r["run_dir"]) / "train_time.json").read_text() for r in pooled]
+    timing = [(Path(r["run_dir"]) / "provenance.json").read_text() for r in pooled]
     for a, b in zip(serial, pooled):
         assert Path(a["run_dir"]).name == Path(b["run_dir"]).name
         same = [{k: v for k, v in r["heldout"].items() if k != "wall_time_s"} for r in (a, b)]
@@ -104,7 +104,7 @@ def test_lesson_04_runs_through_the_executor_match_the_serial_path(tmp_path):
         np.testing.assert_array_equal(a["visits"], b["visits"])
     assert serial[0]["heldout"]["successes"] is not None and len(serial[0]["selection"]) == 1
     again = ss.run_variants(pooled_calls)  # finished: nothing goes to an executor, nothing is retrained
-    assert [(Path(r["run_dir"]) / "train_time.json").read_text() for r in again] == timing
+    assert [(Path(r["run_dir"]) / "provenance.json").read_text() for r in again] == timing
     assert [r["heldout"] for r in again] == [r["heldout"] for r in pooled]
     lesson.run(calls)  # finished: loaded; the lesson keeps each run directory its numbers rest on, once
     lesson.run(calls[:1])

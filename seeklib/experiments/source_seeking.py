@@ -162,8 +162,8 @@ def train_run(
 
     ``visits`` is an array ``(n, 3)`` of ``(step, x, y)`` in the source-aligned frame (``record_visits``).
     ``wall_time_s`` is this call's time (a finished run only loads); ``train_wall_s`` the run's own training time
-    in seconds over all its calls, kept in ``run_dir/train_time.json`` (``None`` for a run trained before that file
-    existed), so a cached run still reports its real speed.
+    in seconds over all its calls, as the run store records it (``run_dir/provenance.json``; ``None`` for a run
+    trained before that file existed), so a cached run still reports its real speed.
     """
     import json
 
@@ -175,8 +175,6 @@ def train_run(
     agent = make_agent(algo, probe.observation_space, probe.action_space, device=device, seed=seed, **(config or {}))
     probe.close()
     visit_log = VisitLog(recorders) if record_visits else None
-    ckpt = Path(run_dir) / "checkpoint.pt" if run_dir is not None else None
-    steps_before = 0 if ckpt is None or not (resume and ckpt.exists()) else None  # None: resumed, steps unknown
     started = time.time()
     summary = train(
         agent,
@@ -194,18 +192,8 @@ def train_run(
     )
     elapsed = time.time() - started
     visits = np.array(visit_log.visits() if visit_log else [], dtype=np.float32).reshape(-1, 3)
-    train_wall_s = None
-    if run_dir is not None:
-        timing_path = Path(run_dir) / "train_time.json"
-        timing = json.loads(timing_path.read_text()) if timing_path.exists() else None
-        if timing is None and steps_before == 0:  # trained from scratch here: start the record
-            timing = {"seconds": 0.0, "steps": 0}
-        if timing is not None and summary["step"] > timing["steps"]:
-            timing = {"seconds": timing["seconds"] + elapsed, "steps": int(summary["step"])}
-            tmp = timing_path.with_suffix(".json.tmp")
-            tmp.write_text(json.dumps(timing))
-            tmp.replace(timing_path)
-        train_wall_s = timing["seconds"] if timing is not None else None
+    record = Path(run_dir) / "provenance.json" if run_dir is not None else None
+    train_wall_s = json.loads(record.read_text())["wall_time_s"] if record and record.exists() else None
     return {
         "agent": agent,
         "summary": summary,
