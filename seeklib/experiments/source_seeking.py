@@ -14,6 +14,8 @@ choose configurations and draw:
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -165,8 +167,6 @@ def train_run(
     in seconds over all its calls, as the run store records it (``run_dir/provenance.json``; ``None`` for a run
     trained before that file existed), so a cached run still reports its real speed.
     """
-    import json
-
     torch.set_num_threads(1)
     env_kwargs = dict(env_kwargs or {})
     recorders: list[VisitRecorder] = []
@@ -239,10 +239,7 @@ def held_out_success(
         shield = _find_wrapper(env, SafetyFilter)
     finally:
         env.close()
-    out = res.summary()
-    if shield is not None:
-        out["filter_intervention_rate"] = shield.horizontal_interventions / max(shield.steps, 1)
-        out["filter_any_rate"] = shield.interventions / max(shield.steps, 1)
+    out = {**res.summary(), **_filter_rates(shield)}
     returns = [e["return"] for e in res.episodes]
     out.update(
         eval_return_mean=float(np.mean(returns)),
@@ -271,9 +268,6 @@ def held_out_cached(
     measured again and a finished one is not. ``seed=VALIDATION_SEED`` measures it on the validation forests
     instead (for choosing among settings; the held-out forests are left for the final numbers).
     """
-    import hashlib
-    import json
-
     from seeklib.agents import load_agent
 
     path = Path(run_dir) / checkpoint
@@ -281,14 +275,21 @@ def held_out_cached(
     spec = {"ckpt": digest, "forests": forests, "obs_mode": obs_mode, "reward": reward, "env": env_kwargs or {}}
     if seed is not None:  # left out for the held-out forests, so the keys of earlier measurements still match
         spec["seed"] = seed
-    key = json.dumps(spec, sort_keys=True)
-    cache_path = Path(run_dir) / "heldout_env.json"
-    cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
-    if "successes" not in cache.get(key, {}):  # measured before per-forest outcomes were kept: measure again
-        agent = load_agent(path, device="cpu")
-        cache[key] = held_out_success(agent, obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs,
-                                      seed=seed)  # fmt: skip
-        write_text_atomic(cache_path, json.dumps(cache, indent=2) + "\n")
+    return _measured_once(
+        Path(run_dir) / "heldout_env.json",
+        json.dumps(spec, sort_keys=True),
+        lambda: held_out_success(load_agent(path, device="cpu"), obs_mode=obs_mode, reward=reward, forests=forests,
+                                 env_kwargs=env_kwargs, seed=seed),
+    )  # fmt: skip
+
+
+def _measured_once(path: Path, key: str, measure) -> dict:
+    """``measure()``'s result, kept in the JSON file ``path`` under ``key`` (written whole, then renamed), so a
+    finished run is measured once; a result from before per-forest outcomes were kept is measured again."""
+    cache = json.loads(path.read_text()) if path.exists() else {}
+    if "successes" not in cache.get(key, {}):
+        cache[key] = measure()
+        write_text_atomic(path, json.dumps(cache, indent=1))
     return cache[key]
 
 
@@ -311,11 +312,17 @@ def baseline_success(forests: int = 100, reward: str = "shaped", env_kwargs: dic
         shield = _find_wrapper(env, SafetyFilter)
     finally:
         env.close()
-    out = {**res.summary(), "forests": forests, "successes": [int(e["success"]) for e in res.episodes]}
-    if shield is not None:
-        out["filter_intervention_rate"] = shield.horizontal_interventions / max(shield.steps, 1)
-        out["filter_any_rate"] = shield.interventions / max(shield.steps, 1)
-    return out
+    return {**res.summary(), "forests": forests, "successes": [int(e["success"]) for e in res.episodes],
+            **_filter_rates(shield)}  # fmt: skip
+
+
+def _filter_rates(shield: SafetyFilter | None) -> dict[str, float]:
+    """How often a ``SafetyFilter`` changed the policy's horizontal command, and any part of it, per step."""
+    if shield is None:
+        return {}
+    steps = max(shield.steps, 1)
+    return {"filter_intervention_rate": shield.horizontal_interventions / steps,
+            "filter_any_rate": shield.interventions / steps}  # fmt: skip
 
 
 @torch.no_grad()
@@ -447,8 +454,6 @@ def run_variant(
     Returns ``train_run``'s dict plus ``heldout`` (``held_out_success``), ``q`` (``q_magnitudes``), ``selection``
     (``[(step, validation success, mean return)]``), ``name``, ``seed``.
     """
-    import json
-
     from seeklib.checkpoint import load_checkpoint
 
     run_dir = variant_dir(name, config, root=root, seed=seed, reward=reward, obs_mode=obs_mode, algo=algo,
@@ -478,15 +483,13 @@ def run_variant(
         tmp.replace(visits_path)
     elif visits_path.exists():
         out["visits"] = np.load(visits_path)
-    cache = run_dir / "heldout.json"
-    key = f"{forests}:{total_steps}:{select_every}"
-    cached = json.loads(cache.read_text()) if cache.exists() else {}
-    if "successes" not in cached.get(key, {}):  # measured before per-forest outcomes were kept: measure again
-        cached[key] = held_out_success(
+    out["heldout"] = _measured_once(
+        run_dir / "heldout.json",
+        f"{forests}:{total_steps}:{select_every}",
+        lambda: held_out_success(
             out["agent"], obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs
-        )
-        write_text_atomic(cache, json.dumps(cached, indent=1))
-    out["heldout"] = cached[key]
+        ),
+    )
     out["q"] = q_magnitudes(out["agent"]) if len(getattr(out["agent"], "buffer", [])) > 1 else {}
     out.update(name=name, seed=seed)
     return out
@@ -497,8 +500,6 @@ def run_variant(
 # --------------------------------------------------------------------------------------------------
 def variant_finished(call: dict) -> bool:
     """Whether ``run_variant(**call)`` would only load: its run finished and was measured on its forests."""
-    import json
-
     cache = _dir_of(call) / "heldout.json"
     key = f"{call.get('forests', 20)}:{call['total_steps']}:{call.get('select_every', 0)}"
     try:
