@@ -121,8 +121,10 @@ def main(argv: list[str] | None = None) -> int:
         if len(set(seeds)) != len(seeds):
             parser.error(f"--seeds must differ, got {seeds}")
     run_dirs = [Path(args.run_dir or run_root() / f"{args.env_name.replace('/', '_')}__{algo}__{s}") for s in seeds]
-    for run_dir in run_dirs:
-        print(f"run directory: {run_dir.resolve()}{' (resuming)' if args.resume else ''}", flush=True)
+    for run_dir in run_dirs:  # --resume on a directory with no checkpoint yet starts there afresh, and says so
+        resuming = (" (resuming)" if (run_dir / "checkpoint.pt").exists() else
+                    " (--resume: no checkpoint there yet; starting a fresh run)") if args.resume else ""  # fmt: skip
+        print(f"run directory: {run_dir.resolve()}{resuming}", flush=True)
     try:
         agents = [
             make_agent(algo, probe.observation_space, probe.action_space, device=args.device, seed=s, **overrides)

@@ -302,8 +302,8 @@ def train(
         eval_episodes: noise-free episodes per evaluation (seed 004: 10).
         evaluate_fn: ``agent -> metrics`` replacing ``evaluate`` on ``make_env(train=False)``.
         seed: seeds torch/numpy and the first training reset.
-        resume: continue from ``run_dir/checkpoint.pt`` if present (else say so and start afresh); refuses a run
-            whose ``config.json`` differs from this call's (``seeklib.runs.ConfigMismatchError``).
+        resume: continue from ``run_dir/checkpoint.pt`` if present, else start afresh (the CLI says which); refuses
+            a run whose ``config.json`` differs from this call's (``seeklib.runs.ConfigMismatchError``).
         checkpoint_every: steps between checkpoints (default ``eval_every``, or 10,000 if that is 0).
         log_every: steps between rows of averaged losses in ``progress.csv`` (and one for the last, shorter window).
         save_buffer: also checkpoint the replay buffer (``replay-<step>.pt`` files, named by the checkpoint).
@@ -368,8 +368,6 @@ def train(
                 hook.load_state(state.get("callbacks", {}).get(hook.name, {}))
             first_reset_seed = seed + RESUME_SEED_STRIDE * (episodes + 1)  # a fresh episode, not a replay
             logger.truncate_after(step)
-        elif resume:
-            print(f"--resume: no checkpoint in {run_dir}; starting a fresh run there")
         # the arithmetic it trains and acts in (what precision "auto" chose on this machine): a greedy policy
         # scored in one can score differently in the other (near-tied actions flip)
         acting = "bf16" if getattr(agent, "bf16", False) else "fp32"

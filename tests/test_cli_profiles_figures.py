@@ -44,10 +44,12 @@ def test_cli_trains_and_resumes(tmp_path):
         "1",
         "--no_progress",
     ]
-    assert run_cli(*base, "--total_steps", "600").returncode == 0
+    out = run_cli(*base, "--total_steps", "600", "--resume")  # nothing to resume yet: a fresh run, said in words
+    assert out.returncode == 0 and "(--resume: no checkpoint there yet; starting a fresh run)" in out.stdout
     first = (tmp_path / "progress.csv").read_text().splitlines()
     out = run_cli(*base, "--total_steps", "900", "--resume")
     assert out.returncode == 0, out.stderr
+    assert f"run directory: {tmp_path.resolve()} (resuming)" in out.stdout
     assert "900 steps" in out.stdout
     assert (tmp_path / "eval.csv").read_text().count("\n") == 4  # header + 300, 600, 900
     # it continued at step 600: the rows up to 600 are the first run's, and the first episode after it began at 600
