@@ -17,9 +17,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pybullet
 from gymnasium import spaces
-from pybullet_utils import bullet_client
 
 from seeklib.envs import rewards as R
 from seeklib.envs.drone import DRONE_RADIUS, build_drone, track_velocity, turn_toward, yaw_quaternion
@@ -31,15 +29,17 @@ RENDER_VIEWS: tuple[str, ...] = ("map", "chase")
 
 
 @contextmanager
-def _silenced_stdout():
-    """Point file descriptor 1 at /dev/null for the block (C-level prints bypass ``sys.stdout``)."""
+def _silenced(stream: str = "stdout"):
+    """Point the file descriptor of ``sys.<stream>`` (1 or 2) at /dev/null for the block (C-level prints bypass
+    ``sys.stdout`` and ``sys.stderr``)."""
+    original = getattr(sys, f"__{stream}__")
     try:
-        fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else 1
+        fd = original.fileno() if original is not None else {"stdout": 1, "stderr": 2}[stream]
         saved = os.dup(fd)
     except (OSError, ValueError, AttributeError):  # no usable descriptor (e.g. an embedded interpreter)
         yield
         return
-    sys.stdout.flush()
+    getattr(sys, stream).flush()
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, fd)
@@ -48,6 +48,13 @@ def _silenced_stdout():
         os.dup2(saved, fd)
         os.close(devnull)
         os.close(saved)
+
+
+# pybullet's C code prints its build time to stderr when imported, once in every process: a red line in every
+# executed lesson and one per worker of a grid of runs
+with _silenced("stderr"):
+    import pybullet
+    from pybullet_utils import bullet_client
 
 
 class SourceSeekingEnv(gym.Env):
@@ -336,7 +343,7 @@ class SourceSeekingEnv(gym.Env):
 
         ang = 2 * np.pi * np.arange(self.n_rays) / max(self.n_rays, 1)
         self._ray_dirs2d = [(math.cos(t), math.sin(t)) for t in ang]
-        with _silenced_stdout():  # pybullet's C code prints "argv[0]=" on every connection
+        with _silenced():  # pybullet's C code prints "argv[0]=" on every connection
             self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._cid = self._p._client
         self.tree_bank = make_tree_bank(int(round(self.tree_density * self.forest_size**2)))
