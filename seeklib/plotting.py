@@ -89,7 +89,8 @@ def plot_band(
     (CartPole's return lies in [0, 500]); ``seeds=False`` leaves out the thin lines. ``kwargs`` go to the
     mean's line."""
     grid, values = aligned(frames, x, y, smooth=smooth)
-    if values.size == 0:
+    if values.size == 0:  # nothing logged yet (a smoke run that ended no episode): the legend says so
+        ax.plot([], [], color=color, label=f"{label} (no {y} logged yet)" if label else None, **kwargs)
         return float("nan")
     mean, lo, hi = seed_band(values)
     if bounds is not None:

@@ -78,6 +78,21 @@ def test_band_bounds_and_single_seed():
     assert np.array_equal(mean, low) and np.array_equal(mean, high)
 
 
+def test_a_curve_with_nothing_logged_says_so_in_the_legend():
+    """Runs too short to end an episode (the smoke profile) log no ``episode_return``: the legend says so instead
+    of matplotlib warning that it has nothing to show."""
+    import warnings
+
+    empty = [pd.DataFrame({"step": [10, 20], "episode_return": [np.nan, np.nan]})]
+    fig, ax = plt.subplots()
+    assert np.isnan(plot_band(ax, empty, y="episode_return", label="DDPG"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        legend = ax.legend()
+    assert [t.get_text() for t in legend.get_texts()] == ["DDPG (no episode_return logged yet)"]
+    plt.close(fig)
+
+
 def test_seed_band_brackets_the_mean_and_is_reproducible():
     values = np.array([[0.0, 10.0], [1.0, 20.0], [5.0, 60.0]])
     mean, low, high = seed_band(values)
