@@ -229,6 +229,11 @@ class ConfigMismatchError(ValueError):
     """``--resume`` of a run whose ``config.json`` differs from the settings asked for."""
 
 
+class RunStopped(RuntimeError):
+    """A run that a signal stopped before its budget (``seeklib.train.train`` checkpointed it and returned): it is
+    resumable, and nothing may measure or cache it as the finished run."""
+
+
 class GracefulStop:
     """``with GracefulStop() as stop: ... if stop.requested: checkpoint and leave``.
 

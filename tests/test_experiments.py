@@ -128,3 +128,39 @@ def test_a_resumed_run_keeps_its_visits_numbered_by_the_global_step(tmp_path):
     np.testing.assert_array_equal(resumed[: len(before)], before)  # the first 60 steps as the run flew them
     loaded = ss.train_run(cfg, run_dir=tmp_path / "stopped", total_steps=120, **kw)["visits"]
     np.testing.assert_array_equal(loaded, resumed)  # a call that only loads the finished run adds no visit
+
+
+def test_a_run_stopped_by_a_signal_is_never_measured_as_the_finished_run(tmp_path, monkeypatch):
+    """SIGTERM mid-run (a stopped worker, the end of a session): the loop checkpoints and returns, and
+    ``run_variant`` once went on to measure the part-trained agent and cache it as the finished run (a lesson-04 run
+    stopped at 19,251 of 20,000 steps had its ``heldout.json``). Now it raises ``RunStopped``, caches nothing, and
+    the next call resumes the run to its budget."""
+    import os
+    import signal
+
+    from seeklib.experiments import source_seeking as ss
+    from seeklib.runs import RunStopped
+    from seeklib.train import Callback
+
+    class Terminate(Callback):
+        name = "terminate"
+
+        def on_step(self, run):
+            if run.step == 40:
+                os.kill(os.getpid(), signal.SIGTERM)
+
+    real = ss.train_run
+    monkeypatch.setattr(
+        ss, "train_run", lambda *a, callbacks=(), **kw: real(*a, callbacks=(*callbacks, Terminate()), **kw)
+    )
+    call = {"name": "t", "config": {**ss.FIXED_CONFIG, "learning_starts": 20, "hidden": [16]}, "root": tmp_path,
+            "total_steps": 80, "forests": 1, "record_visits": True}  # fmt: skip
+    with pytest.raises(RunStopped, match="stopped at step 40 of 80"):
+        ss.run_variant(**call, progress=False)
+    run_dir = ss._dir_of(call)
+    assert (run_dir / "checkpoint.pt").exists() and not ss.variant_finished(call)
+    assert not (run_dir / "heldout.json").exists() and not (run_dir / "visits.npy").exists()
+    monkeypatch.setattr(ss, "train_run", real)
+    out = ss.run_variant(**call, progress=False)
+    assert out["summary"]["step"] == 80 and ss.variant_finished(call)
+    assert out["visits"][:, 0].max() >= 40  # the visits after the stop are there, numbered on from it

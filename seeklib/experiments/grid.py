@@ -24,7 +24,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from seeklib.executors import Executor, RunFailedError, RunResult, backend_setting, get_executor
-from seeklib.runs import exclusive_run_dir, write_text_atomic
+from seeklib.runs import RunStopped, exclusive_run_dir, write_text_atomic
 
 
 @dataclass
@@ -170,7 +170,7 @@ def _run_one(spec: RunSpec, run_dir: Path, until: int | None) -> str:
     if until is not None and until <= reached < spec.total_steps:  # its first part, as asked: resumable
         return str(run_dir)
     if reached < spec.total_steps:  # stopped by a signal: resumable, not done
-        raise RuntimeError(
+        raise RunStopped(
             f"{spec.run_name} stopped at step {result['step']} of {spec.total_steps} (signal {result.get('signum')}); "
             "its checkpoint is kept: run the grid again to resume it"
         )

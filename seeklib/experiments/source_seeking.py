@@ -34,7 +34,7 @@ from seeklib.envs.wrappers import (  # noqa: F401  (re-exported: lessons 03-04 u
     VisitRecorder,
     env_factory,
 )
-from seeklib.runs import write_text_atomic
+from seeklib.runs import RunStopped, write_text_atomic
 from seeklib.train import Callback, train
 
 #: Seed 003's setting (sec. 3.4-3.5): SGD 2e-3 decayed x0.1 every 100 epochs, tau = 1e-3, OU as printed.
@@ -161,6 +161,7 @@ def train_run(
     """Train one agent; returns ``{"agent", "summary", "visits", "wall_time_s", "train_wall_s", "run_dir"}``.
 
     ``callbacks`` go to ``seeklib.train.train`` (e.g. ``SelectBest`` for model selection on validation forests).
+    A run that a signal stops before ``total_steps`` raises ``seeklib.runs.RunStopped`` once it has checkpointed.
 
     ``visits`` is an array ``(n, 3)`` of ``(step, x, y)`` in the source-aligned frame (``record_visits``).
     ``wall_time_s`` is this call's time (a finished run only loads); ``train_wall_s`` the run's own training time
@@ -191,6 +192,11 @@ def train_run(
         callbacks=(*callbacks, visit_log) if visit_log else callbacks,
     )
     elapsed = time.time() - started
+    if summary["stopped"]:  # SIGTERM: checkpointed, not finished -- never measured or cached as the finished run
+        raise RunStopped(
+            f"{run_dir} stopped at step {summary['step']:,} of {total_steps:,} (signal {summary['signum']}); its "
+            "checkpoint is kept: run it again to resume it"
+        )
     visits = np.array(visit_log.visits() if visit_log else [], dtype=np.float32).reshape(-1, 3)
     record = Path(run_dir) / "provenance.json" if run_dir is not None else None
     train_wall_s = json.loads(record.read_text())["wall_time_s"] if record and record.exists() else None
