@@ -66,6 +66,29 @@ def test_bias_curve_is_cached_by_everything_it_computes(tmp_path, monkeypatch):
     assert len(list(tmp_path.glob("bias_s0-*.csv"))) == 2
 
 
+@pytest.mark.timeout(300)
+def test_a_bias_curve_stopped_by_a_signal_is_not_cached(tmp_path, monkeypatch):
+    """SIGTERM part-way (a stopped notebook, the end of a session): the loop returns early, and the shorter curve
+    was once written to the cache as if it were the whole one. Now it raises ``RunStopped`` and keeps no file."""
+    import os
+    import signal
+
+    import seeklib.agents.td3 as td3
+    from seeklib.runs import RunStopped
+
+    real = td3.value_estimate_bias
+
+    def measure_then_terminate(*a, **k):
+        os.kill(os.getpid(), signal.SIGTERM)
+        return real(*a, **k)
+
+    monkeypatch.setattr(td3, "value_estimate_bias", measure_then_terminate)
+    kw = dict(seed=0, total_steps=300, every=100, episodes=1, learning_starts=100, hidden=(8,), batch_size=16)
+    with pytest.raises(RunStopped, match="stopped at step 100 of 300"):
+        xp.bias_curve(xp.BIAS_VARIANTS["td3"], cache_dir=tmp_path, **kw)
+    assert not list(tmp_path.glob("bias_s0-*"))
+
+
 @pytest.mark.parametrize("variant", ["td3", "ddpg"])
 def test_bf16_update_error_compares_the_same_batch_in_both_precisions_and_leaves_the_agent_as_it_was(variant):
     """On a small TD3 (and DDPG) agent whose buffer holds random Pendulum transitions: the bf16 gradients of a

@@ -71,7 +71,7 @@ def bias_curve(
 
     from seeklib.agents import agent_version
     from seeklib.agents.td3 import TD3Agent, TD3Config, value_estimate_bias
-    from seeklib.runs import spec_hash
+    from seeklib.runs import RunStopped, spec_hash
     from seeklib.train import Evaluation, train
 
     cached = None
@@ -95,8 +95,11 @@ def bias_curve(
             rows.append({"step": agent.num_steps, **value_estimate_bias(agent, eval_env, episodes)})
         return {}
 
-    train(agent, env_id, total_steps, None, eval_every=0, seed=seed, progress=False,
-          callbacks=[Evaluation(every, measure)])  # fmt: skip
+    result = train(agent, env_id, total_steps, None, eval_every=0, seed=seed, progress=False,
+                   callbacks=[Evaluation(every, measure)])  # fmt: skip
+    if result["stopped"]:  # a signal stopped it part-way: a shorter curve is not this one, so nothing is kept
+        raise RunStopped(f"the bias curve of seed {seed} stopped at step {result['step']:,} of {total_steps:,} "
+                         f"(signal {result['signum']}); it has no checkpoint: run it again")  # fmt: skip
     frame = pd.DataFrame(rows, columns=["step", "q_estimate", "mc_return", "bias", "states"])
     if cached is not None:  # written then renamed: a stopped notebook leaves no half-written curve
         cached.parent.mkdir(parents=True, exist_ok=True)
