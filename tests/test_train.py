@@ -314,6 +314,6 @@ def test_provenance_json_keeps_the_runs_own_training_time_across_a_resume(tmp_pa
     ckpt = load_checkpoint(tmp_path)["train"]
     assert prov["wall_time_s"] == pytest.approx(ckpt["wall_time_s"], abs=0.1)
     summary = training_provenance([tmp_path, tmp_path / "never-trained"])
-    assert summary["runs"] == 1 and summary["wall_time_s"] == prov["wall_time_s"]
+    assert summary["runs"] == 1 and summary["wall_time_s"] == round(prov["wall_time_s"], 1)  # the sum, to 0.1 s
     assert summary["commits"] == {prov["git_commit"]: 1} and sum(summary["cpus"].values()) == 1
     assert prov["precision"] == "fp32" and summary["precisions"] == {"fp32": 1}  # the DQN test agent: fp32 only
