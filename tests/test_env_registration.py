@@ -65,3 +65,15 @@ def test_stable_baselines3_check_env_passes(name):
 def test_unknown_wrapper_option_fails_clearly():
     with pytest.raises(TypeError):
         gym.make(SOURCE_SEEKING_ID, grad_featur=True)
+
+
+def test_making_the_env_in_a_fresh_process_does_not_print_pybullets_build_time():
+    """pybullet's C code prints its build time to stderr on import: a red box in every executed source-seeking lesson,
+    one per worker of a grid. seeklib imports it with that descriptor silenced (``envs.source_seeking._silenced``)."""
+    import subprocess
+    import sys
+
+    code = "import seeklib, gymnasium as gym; env = gym.make('seeklib/SourceSeeking-v0'); env.reset(seed=0)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "pybullet build time" not in out.stderr + out.stdout, out.stderr
