@@ -289,6 +289,12 @@ def held_out_cached(
     )  # fmt: skip
 
 
+def _heldout_key(forests: int, total_steps: int, select_every: int) -> str:
+    """The key of a run's held-out result in its ``heldout.json``: ``run_variant`` writes it, ``variant_finished``
+    reads it."""
+    return f"{forests}:{total_steps}:{select_every}"
+
+
 def _measured_once(path: Path, key: str, measure) -> dict:
     """``measure()``'s result, kept in the JSON file ``path`` under ``key`` (written whole, then renamed), so a
     finished run is measured once; a result from before per-forest outcomes were kept is measured again."""
@@ -491,7 +497,7 @@ def run_variant(
         out["visits"] = np.load(visits_path)
     out["heldout"] = _measured_once(
         run_dir / "heldout.json",
-        f"{forests}:{total_steps}:{select_every}",
+        _heldout_key(forests, total_steps, select_every),
         lambda: held_out_success(
             out["agent"], obs_mode=obs_mode, reward=reward, forests=forests, env_kwargs=env_kwargs
         ),
@@ -507,7 +513,7 @@ def run_variant(
 def variant_finished(call: dict) -> bool:
     """Whether ``run_variant(**call)`` would only load: its run finished and was measured on its forests."""
     cache = _dir_of(call) / "heldout.json"
-    key = f"{call.get('forests', 20)}:{call['total_steps']}:{call.get('select_every', 0)}"
+    key = _heldout_key(call.get("forests", 20), call["total_steps"], call.get("select_every", 0))
     try:
         return "successes" in json.loads(cache.read_text()).get(key, {})
     except (OSError, ValueError):
