@@ -8,7 +8,8 @@
 | ``paper``    | a GPU machine; the seeds' budgets   | --                               |
 
 Notebooks call ``budget("02_experience_replay", profile)`` and never type a budget themselves.
-Each notebook owns one commented section of ``budgets.toml`` beside this module (data, not code).
+Each notebook owns one commented section of ``budgets.toml`` beside this module (data, not code): a table of its
+hyperparameters, one row per parameter and one column per profile.
 """
 
 from __future__ import annotations
@@ -39,26 +40,40 @@ def current_profile() -> str:
     return check_profile(os.environ.get("SEEKLIB_PROFILE", DEFAULT_PROFILE))
 
 
+def _columns(table: dict, columns: list[str], where: str) -> list[dict[str, Any]]:
+    """One parameter dict per column of ``table``: a list row holds one entry per column, a sub-table is a
+    parameter whose value is a table (read the same way), any other value is shared by every column."""
+    per_column: list[dict[str, Any]] = [{} for _ in columns]
+    for key, row in table.items():
+        row = _columns(row, columns, f"{where}.{key}") if isinstance(row, dict) else row
+        if not isinstance(row, list) or len(row) != len(columns):
+            if isinstance(row, list):
+                raise ValueError(f"{where}.{key} has {len(row)} entries; it needs one per profile "
+                                 f"({', '.join(columns)}), or a single value that every profile shares")  # fmt: skip
+            row = [row] * len(columns)
+        for params, value in zip(per_column, row):
+            params[key] = value
+    return per_column
+
+
 def load_budgets(path: Path | None = None) -> dict[str, dict[str, dict[str, Any]]]:
     """``{notebook: {profile: parameters}}`` from ``budgets.toml`` beside this module (the data of every lesson's
-    budget, commented there), with its two shorthands resolved: a profile written as a string repeats the profile it
-    names, and ``inherit = {from, keys}`` copies those keys of an earlier notebook's same profile."""
+    budget, commented there): per notebook a table whose ``profiles`` names its columns; a profile that is not a
+    column is written as the name of the column it repeats; ``inherit = {from, keys}`` copies those keys of an
+    earlier notebook's same profile."""
     path = Path(path or Path(__file__).with_name("budgets.toml"))
-    with open(path, "rb") as f:
-        raw = tomllib.load(f)
     budgets: dict[str, dict[str, dict[str, Any]]] = {}
-    for notebook, table in raw.items():
-        inherit = table.get("inherit")
-        budgets[notebook] = {}
-        for profile in PROFILES:
-            params = table.get(profile)
-            params = table.get(params) if isinstance(params, str) else params
-            if not isinstance(params, dict):
-                raise ValueError(f"{path}: {notebook}.{profile} must be a table or the name of another profile "
-                                 f"({', '.join(PROFILES)}), got {table.get(profile)!r}")  # fmt: skip
-            if inherit:
-                params = {**{k: budgets[inherit["from"]][profile][k] for k in inherit["keys"]}, **params}
-            budgets[notebook][profile] = copy.deepcopy(params)
+    for notebook, table in tomllib.loads(path.read_text()).items():
+        inherit, columns = table.pop("inherit", {}), table.pop("profiles", None)
+        repeats = {p: table.pop(p) for p in PROFILES if isinstance(table.get(p), str)}
+        if not isinstance(columns, list) or sorted([*columns, *repeats]) != sorted(PROFILES) or not set(
+                repeats.values()) <= set(columns):  # fmt: skip
+            raise ValueError(f"{path}: {notebook} must name each profile ({', '.join(PROFILES)}) once, as a column "
+                             f"of `profiles` or as `name = \"column it repeats\"`; got profiles = {columns!r}, "
+                             f"repeats = {repeats!r}")  # fmt: skip
+        per_column = dict(zip(columns, _columns(table, columns, f"{path.name}: {notebook}")))
+        shared = {p: {k: budgets[inherit["from"]][p][k] for k in inherit.get("keys", [])} for p in PROFILES}
+        budgets[notebook] = {p: copy.deepcopy({**shared[p], **per_column[repeats.get(p, p)]}) for p in PROFILES}
     return budgets
 
 

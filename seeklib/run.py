@@ -64,28 +64,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run_dir", default=None, help="default $SEEKLIB_RUN_ROOT/<env>__<algo>__<seed> (root: runs/)")
     p.add_argument("--resume", action="store_true", help="continue from run_dir/checkpoint.pt")
     p.add_argument("--device", default="auto", choices=list(DEVICES))
-    p.add_argument(
-        "--eval_every",
-        type=int,
-        default=None,
-        help="steps between evaluations (default 5,000 as seed 004; D3QN on Atari: 50,000)",
-    )
+    every = "steps between evaluations (default 5,000 as seed 004; D3QN on Atari: 50,000)"
+    p.add_argument("--eval_every", type=int, default=None, help=every)
     p.add_argument("--eval_episodes", type=int, default=10, help="noise-free episodes per evaluation")
     p.add_argument("--checkpoint_every", type=int, default=None, help="steps between checkpoints (default: the loop's)")
-    p.add_argument(
-        "--eval_epsilon",
-        type=float,
-        default=0.001,
-        help="D3QN on Atari: random-action rate in evaluation (0 = greedy; 0.001 stops a greedy policy looping)",
-    )
+    eps = "D3QN on Atari: random-action rate in evaluation (0 = greedy; 0.001 stops a greedy policy looping)"
+    p.add_argument("--eval_epsilon", type=float, default=0.001, help=eps)
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="agent config overrides")
-    p.add_argument(
-        "--env_kwargs",
-        nargs="*",
-        default=[],
-        metavar="KEY=VALUE",
-        help="environment arguments, e.g. obs_mode=image reward=eq17",
-    )
+    env_kwargs = "environment arguments, e.g. obs_mode=image reward=eq17"
+    p.add_argument("--env_kwargs", nargs="*", default=[], metavar="KEY=VALUE", help=env_kwargs)
     p.add_argument("--no_progress", action="store_true", help="no progress bar")
     return p
 

@@ -95,22 +95,32 @@ def test_profiles():
         assert set(per_profile) == set(PROFILES), notebook
 
 
-def test_budgets_toml_shorthands_resolve_and_a_missing_profile_fails_clearly(tmp_path):
+def test_budgets_toml_rows_columns_and_shorthands_resolve_and_bad_tables_fail_clearly(tmp_path):
+    """A row is one entry per column or one shared value; a sub-table is a table-valued parameter read the same
+    way; a repeated profile and ``inherit`` resolve; a row of the wrong length or a missing profile is refused."""
     from seeklib.profiles import load_budgets
 
     data = tmp_path / "budgets.toml"
     data.write_text(
-        '[a]\npaper = "report"\n[a.smoke]\nn = 1\nshared = 7\n[a.tutorial]\nn = 2\nshared = 8\n'
-        '[a.report]\nn = 3\nshared = 9\n[b]\ninherit = {from = "a", keys = ["shared"]}\npaper = "smoke"\n'
-        "[b.smoke]\nm = 1\n[b.tutorial]\nm = 2\n[b.report]\nm = 3\n"
+        '[a]\npaper = "report"\nprofiles = ["smoke", "tutorial", "report"]\nn = [1, 2, 3]\nshared = [7, 8, 9]\n'
+        'seeds = [[0], [0, 1], [0, 1, 2]]\nall = 5\n[a.games]\nPong = [10, 20, 30]\nkind = "atari"\n'
+        '[b]\ninherit = {from = "a", keys = ["shared"]}\npaper = "smoke"\nprofiles = ["smoke", "tutorial", "report"]\n'
+        "m = [1, 2, 3]\n"
     )
     got = load_budgets(data)
-    assert got["a"]["paper"] == {"n": 3, "shared": 9}  # the string repeats the profile it names
+    assert got["a"]["tutorial"] == {"n": 2, "shared": 8, "seeds": [0, 1], "all": 5,
+                                    "games": {"Pong": 20, "kind": "atari"}}  # fmt: skip
+    assert got["a"]["paper"] == got["a"]["report"] == {"n": 3, "shared": 9, "seeds": [0, 1, 2], "all": 5,
+                                                       "games": {"Pong": 30, "kind": "atari"}}  # fmt: skip
     assert got["b"]["tutorial"] == {"shared": 8, "m": 2} and got["b"]["paper"] == {"shared": 9, "m": 1}
-    got["a"]["paper"]["n"] = 0
-    assert got["a"]["report"]["n"] == 3  # copies, not shared objects
-    data.write_text(data.read_text().replace('paper = "report"', 'paper = "fast"'))
-    with pytest.raises(ValueError, match="a.paper must be a table or the name of another profile"):
+    got["a"]["paper"]["seeds"].append(9)
+    assert got["a"]["report"]["seeds"] == [0, 1, 2]  # copies, not shared objects
+    good = data.read_text()
+    data.write_text(good.replace("n = [1, 2, 3]", "n = [1, 2]"))
+    with pytest.raises(ValueError, match=r"a.n has 2 entries; it needs one per profile \(smoke, tutorial, report\)"):
+        load_budgets(data)
+    data.write_text(good.replace('paper = "report"', 'paper = "fast"'))
+    with pytest.raises(ValueError, match=r"a must name each profile \(smoke, tutorial, report, paper\) once"):
         load_budgets(data)
 
 
