@@ -274,7 +274,8 @@ def test_ou_exploration_is_mu_plus_the_bound_times_an_ou_process_reset_each_epis
     box = gym.spaces.Box(-2.0, 2.0, (2,), np.float32)
     cfg = DDPGConfig(hidden=[8], learning_starts=0, noise="ou", noise_sigma=0.3, ou_theta=0.5, ou_dt=0.1)
     agent = DDPGAgent(gym.spaces.Box(-1, 1, (3,), np.float32), box, cfg, device="cpu", seed=7)
-    ref = OrnsteinUhlenbeckNoise(2, theta=0.5, sigma=0.3, dt=0.1, form="standard", seed=7)
+    ref = OrnsteinUhlenbeckNoise(2, theta=0.5, sigma=0.3, dt=0.1, form="standard")
+    ref.rng.bit_generator.state = agent.noise.rng.bit_generator.state  # the same draws: this tests the wiring
     o = np.array([0.1, -0.2, 0.3], np.float32)
     mu = agent.act(o, explore=False)
     for _episode in range(2):

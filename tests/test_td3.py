@@ -121,6 +121,24 @@ def test_noise_is_scaled_by_the_action_bound():
     assert np.allclose((acts - mu).std(axis=0), 0.1 * 0.4, rtol=0.1)
 
 
+@pytest.mark.parametrize("noise", ["ou", "ou_seed", "gaussian"])
+def test_exploration_noise_replay_sampling_and_the_random_phase_draw_independent_streams(noise):
+    """One seed, several generators: the exploration noise, the replay buffer's sampling and the agent's own
+    generator must not repeat one another's numbers (the OU process once shared the buffer's seed), and a second
+    seed changes each of them."""
+    cfg = TD3Config(hidden=(8,), noise=noise)
+
+    def first_draws(seed):
+        agent = TD3Agent(BOX1, ACT1, cfg, device="cpu", seed=seed)
+        noise_rng = agent.noise.rng if agent.noise is not None else None
+        rngs = [r for r in (noise_rng, agent.buffer.rng, agent.rng) if r is not None]
+        return [tuple(r.integers(0, 2**62, size=4)) for r in rngs]
+
+    draws = first_draws(5)
+    assert len(set(draws)) == len(draws), draws  # no two generators on one stream
+    assert not set(draws) & set(first_draws(6))  # the seed reaches every one of them
+
+
 def test_learn_bootstraps_a_truncated_row_and_stops_at_a_terminated_one():
     """Through ``learn``, on the hand-set nets and the batch of the test above: ``learn`` hands the target
     ``terminated`` (never ``truncated``), so y of the terminated row is r and y of the truncated row bootstraps."""

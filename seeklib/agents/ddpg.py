@@ -62,7 +62,8 @@ class DDPGAgent(TD3Agent):
     """``TD3Agent`` with ``DDPGConfig`` defaults; its checkpoints name ``algo = "ddpg"``."""
 
     algo = "ddpg"
-    version = 3  # 2: a TD3Agent configuration (actions in the env's units); 3: TD3Agent's version 3 (plain PyTorch)
+    version = 4  # 2: a TD3Agent configuration (actions in the env's units); 3: TD3Agent's version 3 (plain PyTorch);
+    # 4: TD3Agent's version 4 (the OU noise's own stream)
 
     @classmethod
     def default_config(cls) -> DDPGConfig:

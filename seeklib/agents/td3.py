@@ -196,8 +196,9 @@ class TD3Agent(CheckpointMixin, BatchActing):
     algo = "td3"
     #: bumped whenever a change alters what the agent computes for the same config and seed; it is part of the
     #: spec that names a lesson's cached runs (``seeklib.course.store.spec_hash``), so such a change retrains them
-    version = 3  # 2: its own torch generator for the smoothing noise; 3: plain nn.Linear critics and per-parameter
-    # optimisers (other initial weights, other rounding: the same maths, other numbers for the same seed)
+    version = 4  # 2: its own torch generator for the smoothing noise; 3: plain nn.Linear critics and per-parameter
+    # optimisers (other initial weights, other rounding: the same maths, other numbers for the same seed); 4: the OU
+    # noise draws from a stream of its own (it shared the replay buffer's generator seed; Gaussian runs unchanged)
 
     def __init__(self, obs_space: gym.Space, action_space: gym.Space, config=None, device: str = "auto", seed: int = 0):
         if not isinstance(action_space, gym.spaces.Box) or len(action_space.shape) != 1:
@@ -239,7 +240,7 @@ class TD3Agent(CheckpointMixin, BatchActing):
             from seeklib.noise import make_noise
 
             self.noise = make_noise(
-                cfg.noise, self.act_dim, cfg.noise_sigma, seed=seed, theta=cfg.ou_theta, dt=cfg.ou_dt
+                cfg.noise, self.act_dim, cfg.noise_sigma, seed=seed + 30_011, theta=cfg.ou_theta, dt=cfg.ou_dt
             )
 
         from seeklib.buffers import ReplayBuffer
