@@ -26,15 +26,19 @@ def _run(root, name, step, total, wall, evals=(), lock=None, done=False):
 
 
 def test_each_state_its_step_last_evaluation_speed_and_time_to_go(tmp_path):
-    # a live python process of this machine holds the lock: this test's own
-    training = _run(
-        tmp_path, "a", 5_000, 20_000, 100.0, [(5_000, 12.5)], lock=f"pid {os.getpid()} on {platform.node()}\n"
-    )
+    from seeklib.runs import exclusive_run_dir
+
+    training = _run(tmp_path, "a", 5_000, 20_000, 100.0, [(5_000, 12.5)])
     stopped = _run(tmp_path, "b", 2_000, 10_000, 40.0, lock="pid 99999999 on " + platform.node() + "\n")  # dead pid
     done = _run(tmp_path, "c", 10_000, 10_000, 50.0, [(5_000, 1.0), (10_000, 3.0)], done=True)
     far = _run(tmp_path, "d", 1_000, 10_000, 10.0, lock="pid 1 on some-other-host\n")
-    by_name = {r["name"]: r for r in map(run_status, run_dirs(tmp_path))}
-    assert [d.name for d in run_dirs(tmp_path)] == ["a", "b", "c", "d"]
+    # a stale lock file naming a live Python process (this test's own, as a reused pid would) that holds no flock
+    stale = _run(tmp_path, "e", 1_000, 10_000, 10.0, lock=f"pid {os.getpid()} on {platform.node()}\n")
+    with exclusive_run_dir(training):  # this process trains "a": the kernel's lock table says so
+        by_name = {r["name"]: r for r in map(run_status, run_dirs(tmp_path))}
+        rows = [run_status(d) for d in (training, stopped, done, far)]
+    assert by_name["e"]["state"] == "stopped" and stale.name == "e"
+    assert [d.name for d in run_dirs(tmp_path)] == ["a", "b", "c", "d", "e"]
     a = by_name["a"]
     assert (a["state"], a["step"], a["total_steps"], a["last_eval"]) == ("training", 5_000, 20_000, (5_000, 12.5))
     assert a["steps_per_s"] == pytest.approx(50.0) and a["eta_s"] == pytest.approx(300.0)  # 15,000 steps at 50/s
@@ -44,7 +48,7 @@ def test_each_state_its_step_last_evaluation_speed_and_time_to_go(tmp_path):
         by_name["c"]["state"] == "done" and by_name["c"]["eta_s"] == 0.0 and by_name["c"]["last_eval"] == (10_000, 3.0)
     )
     assert by_name["d"]["state"] == "elsewhere" and by_name["d"]["holder"] == "pid 1 on some-other-host"
-    table = format_status([run_status(d) for d in (training, stopped, done, far)]).splitlines()
+    table = format_status(rows).splitlines()
     assert len(table) == 6 and table[1].split()[:3] == ["a", "training", "5,000/20,000"] and "0:05" in table[1]
     # 300 s + 160 s + 90 s (d: 9,000 steps at 100/s) = 550 s, about 0:09
     assert table[5].startswith("3 run(s) not done: 0:09 of training to go added up")

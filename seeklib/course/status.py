@@ -4,7 +4,8 @@
 ``$SEEKLIB_RUN_ROOT``) prints, for every run directory below each root (a folder holding a ``config.json``): its
 state, the step of its last checkpoint against its budget, its last evaluation, its mean training speed and the
 time it still needs at that speed. It reads ``config.json``, ``spec.json``, ``provenance.json``, ``eval.csv``,
-``done.json`` and ``.lock`` only, so it is safe beside the runs it describes and costs nothing.
+``done.json``, ``.lock`` and Linux's lock table ``/proc/locks`` only, so it is safe beside the runs it describes
+and costs nothing.
 
 A queue (``--queue FILE``, repeatable) is a JSON-lines file, one run a line: ``{"root": DIR, "spec": {RunSpec
 fields}, ...}``; the run's directory is ``DIR / RunSpec(**spec).run_name``. A queued run with a directory is
@@ -12,7 +13,8 @@ listed once, as above; one without is listed as ``queued`` with its budget, and 
 speed measured by the listed runs of the same spec name (the other seeds), where there are any.
 
 States: ``done`` (``done.json``, a grid's finished run, or its checkpoint at the budget); ``training`` (the
-``.lock`` names a live process on this machine, ``seeklib.runs.exclusive_run_dir``); ``elsewhere`` (the lock
+run's ``.lock`` is flocked by a process of this machine, ``seeklib.runs.exclusive_run_dir``; without a lock table,
+its pid names a live Python process); ``elsewhere`` (the lock
 names another host, which this machine cannot check); ``stopped`` (resumable from its checkpoint); ``queued`` (in
 a queue, no directory yet).
 """
@@ -22,6 +24,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import platform
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -56,11 +59,29 @@ def _holder(run_dir: Path) -> tuple[str, str] | None:
     pid, host = int(words[1]), words[3]
     if host != platform.node():
         return "elsewhere", f"pid {pid} on {host}"
+    holders = _flock_holders(run_dir / ".lock")
+    if holders is not None:  # the kernel's word: a stale file naming a reused pid does not count
+        return ("training", f"pid {holders[0]}") if holders else None
     try:
         cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
     except OSError:  # no such process (or no /proc): nothing holds it
         return None
     return ("training", f"pid {pid}") if b"python" in cmdline else None
+
+
+def _flock_holders(lock: Path, table: Path = Path("/proc/locks")) -> list[int] | None:
+    """The pids holding a ``flock`` on ``lock``, read from Linux's lock table without taking a lock (``None``
+    where there is no such table). ``exclusive_run_dir`` writes its pid into ``.lock`` but the flock is what
+    holds the run: after a SIGKILL the file still names the dead pid, which the system may give to another
+    Python process."""
+    try:
+        st, lines = lock.stat(), table.read_text().splitlines()
+    except OSError:
+        return None
+    where = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    # "1: FLOCK  ADVISORY  WRITE 21029 fe:00:5317716 0 EOF" (a blocked waiter's line starts "1: -> FLOCK")
+    rows = [line.split() for line in lines]
+    return [int(r[4]) for r in rows if len(r) >= 6 and r[1] == "FLOCK" and r[5] == where]
 
 
 def _spec_name(run_dir: Path) -> str:
