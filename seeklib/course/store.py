@@ -29,12 +29,14 @@ LOG_FILES = ("eval.csv", "progress.csv", "config.json", "provenance.json", "done
 LOG_MAX_BYTES = 2_000_000  # a progress log larger than this is left out (the evaluations are always kept)
 
 
-def figures_dir(profile: str) -> Path:
-    """``figures/`` for the ``report`` profile, ``build/figures/<profile>/`` for every other one."""
+def figures_dir(profile: str, root: Path | None = None, create: bool = True) -> Path:
+    """``figures/`` for the ``report`` profile, ``build/figures/<profile>/`` for every other one, under ``root``
+    (default ``$SEEKLIB_ROOT``, else the repository); created unless ``create`` is false. The one rule for it."""
     check_profile(profile)
-    root = Path(os.environ.get("SEEKLIB_ROOT", REPO_ROOT))
+    root = Path(root or os.environ.get("SEEKLIB_ROOT", REPO_ROOT))
     out = root / "figures" if profile == "report" else root / "build" / "figures" / profile
-    out.mkdir(parents=True, exist_ok=True)
+    if create:
+        out.mkdir(parents=True, exist_ok=True)
     return out
 
 

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
-from seeklib.course.report.spec import REQUIRED_METRICS, ROOT, SIDECAR_KEYS
-from seeklib.profiles import check_profile
+from seeklib.course import store
+from seeklib.course.report.spec import REQUIRED_METRICS, SIDECAR_KEYS
 
 
 def lesson_of(name: str, source: Path | None = None) -> str:
@@ -27,13 +26,8 @@ def lesson_of(name: str, source: Path | None = None) -> str:
 
 
 def figures_dir(profile: str, root: Path | None = None) -> Path:
-    """Where ``profile`` writes: ``figures/`` for ``report``, ``build/figures/<profile>/`` otherwise.
-
-    The rule of ``seeklib.course.figures.figures_dir`` (``$SEEKLIB_ROOT`` overrides the root), without creating it.
-    """
-    check_profile(profile)
-    root = Path(root or os.environ.get("SEEKLIB_ROOT", ROOT))
-    return root / "figures" if profile == "report" else root / "build" / "figures" / profile
+    """Where ``profile`` writes (``seeklib.course.store.figures_dir``'s rule), without creating it."""
+    return store.figures_dir(profile, root, create=False)
 
 
 def read_json(path: Path) -> dict[str, Any] | None:
