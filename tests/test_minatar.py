@@ -358,3 +358,14 @@ def test_ingredient_verdicts_name_revisiting_rainbow_and_precision_text_decides(
     assert record["per_seed"]["d3qn"]["final"] == {"0": 10.0, "1": 11.0, "2": 12.0, "3": 13.0, "4": 14.0}
     assert record["complete"] and record["verdicts"] == said and json.dumps(record)  # the results file takes it
     assert "not every run is done" in mt.precision_text(intervals, imp[imp.variant != mt.BF16], steps=500)
+    # the other outcomes: bf16 behind beyond the noise, bf16 ahead beyond it, and one seed a side (not judged)
+    behind, ahead = imp.copy(), imp.copy()
+    behind.loc[behind.variant == mt.BF16, ["poi", "poi_low", "poi_high"]] = [0.9, 0.7, 1.0]
+    ahead.loc[ahead.variant == mt.BF16, ["poi", "poi_low", "poi_high"]] = [0.1, 0.0, 0.3]
+    assert "The choice it supports: fp32 (the default); bf16 autocast costs return" in mt.precision_text(
+        intervals, behind, steps=500)  # fmt: skip
+    assert "bf16 learns no worse here" in mt.precision_text(intervals, ahead, steps=500)
+    one = intervals.copy()
+    one["seeds"] = 1
+    text = mt.precision_text(one, behind, steps=500)
+    assert "not judged" in text and "fp32 stays the default until" in text and "costs return" not in text

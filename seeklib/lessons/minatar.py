@@ -411,8 +411,12 @@ def precision_text(intervals: pd.DataFrame, improvements: pd.DataFrame, steps: i
         return "bf16 against fp32: not every run is done yet, so no comparison (the runs are listed above)."
     line = verdicts(intervals, improvements[improvements["variant"] == BF16], steps)[0]
     r = improvements[improvements["variant"] == BF16].iloc[0]
-    same = r.poi_low <= 0.5 <= r.poi_high
-    return line + (" bf16 is not shown apart from fp32 within the seeds' noise (which is not a proof that they are the "
-                   "same): it may be used for its speed on a CPU with native bf16 (lesson 09), fp32 staying the "
-                   "default." if same else " The choice it supports: fp32 (the default): bf16 does not learn the "
-                   "same within the seeds' noise.")  # fmt: skip
+    if int(intervals[intervals["variant"].isin([BF16, "d3qn"])]["seeds"].min()) < 2:
+        return line + " fp32 stays the default until both sides have the seeds to be compared."
+    if r.poi_low > 0.5:
+        return line + " The choice it supports: fp32 (the default); bf16 autocast costs return here."
+    use = "it may be used for its speed on a CPU with native bf16 (lesson 09), fp32 staying the default"
+    if r.poi_high < 0.5:
+        return line + f" bf16 learns no worse here (it is ahead, which a precision should not cause): {use}."
+    return line + (" bf16 is not shown apart from fp32 within the seeds' noise (which is not a proof that they are "
+                   f"the same): {use}.")  # fmt: skip
