@@ -34,6 +34,18 @@ def test_the_bf16_verdict_says_an_ordering_where_three_seeds_against_three_all_o
     assert cs.bf16_verdict_text({}).startswith("Not measured")
 
 
+def test_the_d3qn_precision_text_reads_lesson_07s_record_and_says_when_it_is_partial_or_missing():
+    record = {"verdict": "d3qn_bf16 (5 seeds) at 400,000 steps: not shown apart.", "complete": False,
+              "score": "mean of the last 3 evaluations, 0.001 exploration",
+              "per_seed": {"d3qn": {"final": {"0": 10.71, "1": 9.0}},
+                           "d3qn_bf16": {"final": {"0": 12.57}}}}  # fmt: skip
+    text = cs.d3qn_precision_text({"precision": record})
+    assert text.startswith(record["verdict"]) and "d3qn: 10.7, 9.0; d3qn_bf16: 12.6" in text
+    assert "mean of the last 3 evaluations" in text and "partial comparison" in text
+    assert "partial" not in cs.d3qn_precision_text({"precision": {**record, "complete": True}})
+    assert cs.d3qn_precision_text({}).startswith("Not measured yet")
+
+
 def test_benchmark_summaries_read_the_committed_files():
     assert cs.bench_summary("bench_td3.txt", lines=3).count("\n") == 2
     assert "no bench_none.txt" in cs.bench_summary("bench_none.txt")

@@ -31,19 +31,6 @@ def test_bias_curve_measures_every_interval_once_the_critic_has_learned():
     assert (rows["bias"] - (rows["q_estimate"] - rows["mc_return"])).abs().max() < 1e-6
 
 
-def test_bf16_specs_are_the_main_hopper_runs_in_bf16_at_the_validation_budget():
-    """The fp32 reference of the bf16 validation is the main runs' first bf16_steps: only precision and budget
-    may differ."""
-    b = budget("08_td3_mujoco", "report")
-    main = {s.seed: s for s in xp.main_specs(b) if s.env_id == "Hopper-v5"}
-    bf16 = xp.bf16_specs(b)
-    assert [s.seed for s in bf16] == b["bf16_seeds"] and len(bf16) >= 3
-    for s in bf16:
-        assert s.total_steps == b["bf16_steps"] == 300_000 and s.run_name == f"Hopper-v5__td3_bf16__seed{s.seed}"
-        assert s.overrides == {**main[s.seed].overrides, "precision": "bf16"}
-        assert (s.eval_every, s.eval_episodes) == (main[s.seed].eval_every, main[s.seed].eval_episodes)
-
-
 @pytest.mark.timeout(300)
 def test_bias_curve_is_cached_by_everything_it_computes(tmp_path, monkeypatch):
     """Asked again, the curve is read from its file (training nothing); any other setting computes a new one."""

@@ -167,6 +167,19 @@ def bf16_verdict_text(metrics: dict) -> str:
     return text + ". So TD3's default stays precision='fp32' until more seeds say otherwise."
 
 
+def d3qn_precision_text(metrics: dict) -> str:
+    """Lesson 07's D3QN on MinAtar Breakout, the full recipe in bf16 autocast against fp32 (its report results'
+    ``precision``: the verdict, then each seed's final return), as sentences; says so where it is not there yet."""
+    record = metrics.get("precision") or {}
+    if not record.get("verdict"):
+        return ("Not measured yet: lesson 07's report results hold no MinAtar precision comparison (its runs train "
+                "in the report queue).")  # fmt: skip
+    finals = "; ".join(f"{variant}: {', '.join(f'{x:.1f}' for x in rows['final'].values())}"
+                       for variant, rows in record.get("per_seed", {}).items())  # fmt: skip
+    partial = "" if record.get("complete") else " Not every run is done: a partial comparison."
+    return f"{record['verdict']} Final return per seed ({record.get('score', 'final')}) -- {finals}.{partial}"
+
+
 def bench_summary(name: str, lines: int = 12) -> str:
     """The first ``lines`` lines of ``benchmarks/results/<name>`` (its newest run: header and results)."""
     path = REPO / "benchmarks" / "results" / name

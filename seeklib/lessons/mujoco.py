@@ -96,15 +96,6 @@ def step_rows(objs, box: dict[int, str]) -> str:
     return "| step | Algorithm 1 | where the code does it |\n|---|---|---|\n" + "\n".join(rows)
 
 
-def bf16_specs(budget: dict, env_id: str = "Hopper-v5") -> list[RunSpec]:
-    """The bf16 validation: TD3 on ``env_id`` with ``precision="bf16"`` for ``budget["bf16_steps"]`` per seed of
-    ``budget["bf16_seeds"]``, otherwise the main runs' settings, so the main (fp32) runs' first ``bf16_steps`` are
-    its reference (no schedule of TD3 depends on the total budget)."""
-    overrides = {"learning_starts": budget["learning_starts"], **budget["curve_agent"], "precision": "bf16"}
-    return seed_specs(f"{env_id}__td3_bf16", "td3", env_id, budget["bf16_steps"], overrides, budget["bf16_seeds"],
-                      budget)  # fmt: skip
-
-
 def bias_curve(
     overrides: dict[str, Any],
     seed: int,
