@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from seeklib.buffers import PrioritizedReplayBuffer, ReplayBuffer
@@ -146,6 +146,9 @@ def _frame_buffer(prioritized, capacity, n_envs, n_step, gamma, seed=0):
     resume_every=st.sampled_from([None, 5, 17]),
     wrap=st.booleans(),
 )
+# found by a CI run of 2026-12-24: 85 one-step episodes overflowed the 420 slots the test had sized as "no wrap"
+@example(n_envs=1, n_step=1, prioritized=False, steps=85, seed=0, p_end=1.0, weights=(0, 0, 0, 1),
+         resume_every=None, wrap=False)  # fmt: skip
 def test_frame_buffer_n_step_returns_for_every_way_an_episode_ends(
     n_envs, n_step, prioritized, steps, seed, p_end, weights, resume_every, wrap
 ):
@@ -154,7 +157,9 @@ def test_frame_buffer_n_step_returns_for_every_way_an_episode_ends(
     ring has not wrapped, the buffer holds exactly the reference's complete transitions."""
     gamma = 0.8
     rng = np.random.default_rng(seed)
-    capacity = n_envs * (4 * (4 + n_step) + (5 if wrap else 400))
+    # frame slots per stream: an episode's first stack costs 4 and each step 1 more, so a run of one-step episodes
+    # (every end "abandon") needs 5 slots a transition; without wrap there is room for that worst case
+    capacity = n_envs * (4 * (4 + n_step) + (5 if wrap else 5 * steps))
     buf = _frame_buffer(prioritized, capacity, n_envs, n_step, gamma)
     ref, streams, slot_to = Reference(n_step, gamma), Streams(n_envs, rng), {}
     p = np.asarray(weights, float)
