@@ -45,12 +45,13 @@ def _columns(table: dict, columns: list[str], where: str) -> list[dict[str, Any]
     parameter whose value is a table (read the same way), any other value is shared by every column."""
     per_column: list[dict[str, Any]] = [{} for _ in columns]
     for key, row in table.items():
-        row = _columns(row, columns, f"{where}.{key}") if isinstance(row, dict) else row
-        if not isinstance(row, list) or len(row) != len(columns):
-            if isinstance(row, list):
-                raise ValueError(f"{where}.{key} has {len(row)} entries; it needs one per profile "
-                                 f"({', '.join(columns)}), or a single value that every profile shares")  # fmt: skip
+        if isinstance(row, dict):
+            row = _columns(row, columns, f"{where}.{key}")
+        elif not isinstance(row, list):
             row = [row] * len(columns)
+        elif len(row) != len(columns):
+            raise ValueError(f"{where}.{key} has {len(row)} entries; it needs one per profile "
+                             f"({', '.join(columns)}), or a single value that every profile shares")  # fmt: skip
         for params, value in zip(per_column, row):
             params[key] = value
     return per_column
